@@ -3,6 +3,9 @@
 #
 #   HRC_ROUTER_HOST=10.0.0.2 docker compose -f deploy/compose.monitor-host.yml run --rm monitor
 name: hrc-monitor
+# Only the monitor's own credentials reach this host: its config, the CA certificate and the
+# monitor's client certificate and key; never the dictionaries (every identity's password) nor
+# another identity's key. A compromised monitor host is a reader, nothing more (docs/DEPLOY.md).
 
 services:
   monitor:
@@ -12,8 +15,10 @@ services:
     stdin_open: true
     tty: true
     volumes:
-      - ${HRC_ZENOH_DIR:-./zenoh}:/etc/hrc/zenoh:ro
-      - ${HRC_PKI_DIR:-./pki}:/etc/hrc/pki:ro
+      - ${HRC_ZENOH_DIR:-./zenoh}/monitor.json5:/etc/hrc/zenoh/monitor.json5:ro
+      - ${HRC_PKI_DIR:-./pki}/ca.pem:/etc/hrc/pki/ca.pem:ro
+      - ${HRC_PKI_DIR:-./pki}/monitor.pem:/etc/hrc/pki/monitor.pem:ro
+      - ${HRC_PKI_DIR:-./pki}/monitor.key:/etc/hrc/pki/monitor.key:ro
     command:
       - python
       - -m
@@ -37,8 +42,10 @@ services:
     restart: unless-stopped
     stop_signal: SIGTERM
     volumes:
-      - ${HRC_ZENOH_DIR:-./zenoh}:/etc/hrc/zenoh:ro
-      - ${HRC_PKI_DIR:-./pki}:/etc/hrc/pki:ro
+      - ${HRC_ZENOH_DIR:-./zenoh}/monitor.json5:/etc/hrc/zenoh/monitor.json5:ro
+      - ${HRC_PKI_DIR:-./pki}/ca.pem:/etc/hrc/pki/ca.pem:ro
+      - ${HRC_PKI_DIR:-./pki}/monitor.pem:/etc/hrc/pki/monitor.pem:ro
+      - ${HRC_PKI_DIR:-./pki}/monitor.key:/etc/hrc/pki/monitor.key:ro
       - ${HRC_CONFIG_DIR:-./config}:/etc/hrc/config:ro
     command:
       - python

@@ -6,11 +6,15 @@ per-run files of ``hrc up`` (paths inside the run directory), so the embedded ce
 access control a production cell does. ``python -m hrc.zenohcfg --out DIR`` regenerates them; a test
 checks that the shipped files are this module's output.
 
-Security model (docs/DEPLOY.md): every link is TLS; the side that accepts a link knows the other side
-by its user name (usrpwd, checked against its dictionary), the side that opened it knows the other by
-its certificate's common name (CN, checked against the CA). Each node's access-control list gives the
-rights of identity X to "username X" and to "CN X" alike, denies everything else, and only
-``safety_walls`` may put on ``safety/approved``.
+Security model (docs/DEPLOY.md): every link is mutual TLS. The side that accepts a link knows the
+other side by its client certificate (CN X, clientAuth only) *and* its user name and password (usrpwd,
+checked against its dictionary); the side that opened it knows the other side only by its server
+certificate (CN X.server, serverAuth only), since usrpwd is one-way. Each node's access-control list
+gives the rights of identity X to exactly these two subjects: "CN X and user X" (both on one link) and
+"CN X.server" (only the listening identities: the router and the services). TLS refuses a server
+certificate offered as a client one and the reverse, so neither a password nor the wrong half of a
+key pair stands in for the other. Everything else is denied; only ``safety_walls`` may put on
+``safety/approved``.
 """
 
 from __future__ import annotations
@@ -36,7 +40,11 @@ MONITOR = "monitor"  # read-only observers: hrc monitor, hrc up's own view, heal
 OPERATOR = "operator"  # a person's tool: may also ask for a sensor tare or a supervisor reset
 CLIENTS: tuple[str, ...] = (MONITOR, OPERATOR)
 IDENTITIES: tuple[str, ...] = (ROUTER, *SERVICES, *CLIENTS)
-"""Every identity of a cell: one TLS certificate (CN) and one user name each."""
+"""Every identity of a cell: a client certificate (CN = the identity), a user name and password, and
+for the listening ones a server certificate (CN = the identity + SERVER_SUFFIX)."""
+LISTENERS: tuple[str, ...] = (ROUTER, *SERVICES)
+"""Identities that accept links: the router, and the services (peers link to each other directly)."""
+SERVER_SUFFIX = ".server"
 
 PKI_DIR = "/etc/hrc/pki"  # where the containers mount the certificates
 ZENOH_DIR = "/etc/hrc/zenoh"  # where the containers mount these configs and dictionaries
@@ -116,10 +124,14 @@ def acl_block() -> dict:
         rules.append({"id": f"replay_{s}", "messages": ["reply"], "flows": ["ingress"], "permission": "allow",
                       "key_exprs": [rel(k) for k in own]})
     subjects = []
+    both: dict[str, list[str]] = {}
     for ident in IDENTITIES:
-        subjects.append({"id": ident, "usernames": [ident]})  # links it opened to us (usrpwd)
-        subjects.append({"id": f"{ident}@tls", "cert_common_names": [ident]})  # links we opened to it
-    both = {i: [i, f"{i}@tls"] for i in IDENTITIES}
+        # links it opened to us: its client certificate and its user name, on the same link
+        subjects.append({"id": ident, "cert_common_names": [ident], "usernames": [ident]})
+        both[ident] = [ident]
+        if ident in LISTENERS:  # links we opened to it: its server certificate (no usrpwd that way)
+            subjects.append({"id": f"{ident}@listener", "cert_common_names": [server_cn(ident)]})
+            both[ident].append(f"{ident}@listener")
     everyone = [s for i in IDENTITIES for s in both[i]]
     policies = [
         {"id": "everyone_reads", "rules": ["egress", "observe", "ask_health"], "subjects": everyone},
@@ -136,8 +148,14 @@ def acl_block() -> dict:
             "policies": policies}
 
 
+def server_cn(identity: str) -> str:
+    """The common name of an identity's server certificate (the one it shows when accepting links)."""
+    return identity + SERVER_SUFFIX
+
+
 def tls_block(identity: str, pki_dir: str, listens: bool) -> dict:
-    """TLS settings: our CA only, our certificate both ways, mutual TLS on every listener."""
+    """TLS settings: our CA only; the client certificate to open links, the server one to accept them;
+    mutual TLS on every listener."""
     block = {
         "root_ca_certificate": f"{pki_dir}/ca.pem",
         "connect_certificate": f"{pki_dir}/{identity}.pem",
@@ -149,8 +167,9 @@ def tls_block(identity: str, pki_dir: str, listens: bool) -> dict:
         "enable_mtls": True,
     }
     if listens:
-        block.update({"listen_certificate": f"{pki_dir}/{identity}.pem",
-                      "listen_private_key": f"{pki_dir}/{identity}.key"})
+        server = server_cn(identity)
+        block.update({"listen_certificate": f"{pki_dir}/{server}.pem",
+                      "listen_private_key": f"{pki_dir}/{server}.key"})
     return block
 
 
@@ -181,7 +200,7 @@ def node_config(identity: str, pki_dir: str = PKI_DIR, zenoh_dir: str = ZENOH_DI
     else:
         conf["mode"] = "client"
         conf["connect"] = {"endpoints": [router_ep]}
-    listens = identity == ROUTER or identity in SERVICES
+    listens = identity in LISTENERS
     conf["transport"] = {
         "link": {"protocols": ["tls"], "tls": tls_block(identity, pki_dir, listens)},
         "auth": {"usrpwd": usrpwd},

@@ -9,9 +9,11 @@ it managed (opened, links, messages seen, puts) as JSON.
 
 Kinds: ``anonymous`` (TLS without a certificate, no password), ``no_password`` (a cell certificate,
 no user and password), ``wrong_password`` (the supervisor's user name, a guessed password),
-``monitor`` (the monitor's own credentials, as the client it is meant to be) and ``monitor_peer``
-(the monitor's credentials as a peer that accepts the services' links, so that they link to it
-directly and only their own access-control lists stand between it and robot_gw).
+``monitor`` (the monitor's own credentials, as the client it is meant to be), ``forged`` (the
+monitor's certificate with the supervisor's user name and real password: a stolen password without
+the supervisor's key) and ``monitor_peer`` (the monitor's credentials as a peer that accepts the
+services' links with the monitor's server certificate, so that they link to it directly and only
+their own access-control lists stand between it and robot_gw).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from hrc import zenohcfg
 
 ROGUE_STEP_M = 0.0008  # 0.8 mm per cycle sideways: a signature no legitimate command of the tests has
 SEQ_LEAD = 1_000_000  # outbid the supervisor's sequence numbers by this much
-KINDS = ("anonymous", "no_password", "wrong_password", "monitor", "monitor_peer")
+KINDS = ("anonymous", "no_password", "wrong_password", "monitor", "forged", "monitor_peer")
 
 
 def rogue_config(kind: str, zenoh_dir: Path, pki: Path, connect: str) -> zenoh.Config:
@@ -50,13 +52,16 @@ def rogue_config(kind: str, zenoh_dir: Path, pki: Path, connect: str) -> zenoh.C
         conf["transport"]["auth"].pop("usrpwd")
     elif kind == "wrong_password":
         usrpwd.update(user="safety_walls", password="guess-" + zenohcfg.dev_password("safety_walls")[::-1])
+    elif kind == "forged":
+        usrpwd.update(user="safety_walls", password=zenohcfg.dev_password("safety_walls"))
     elif kind == "monitor_peer":
         conf["mode"] = "peer"
         # the smallest Zenoh id: with greater-zid, every service opens its link to the rogue
         conf["id"] = "1"
         conf["listen"] = {"endpoints": ["tls/127.0.0.1:0"]}
-        tls["listen_certificate"] = str(pki / "monitor.pem")
-        tls["listen_private_key"] = str(pki / "monitor.key")
+        server = zenohcfg.server_cn(zenohcfg.MONITOR)
+        tls["listen_certificate"] = str(pki / f"{server}.pem")
+        tls["listen_private_key"] = str(pki / f"{server}.key")
         # accept the services' links (as a modified node would, whatever they present)
         usrpwd["dictionary_file"] = str(zenoh_dir / zenohcfg.CELL_USERS)
     elif kind != "monitor":

@@ -137,8 +137,9 @@ def test_every_mounted_config_exists_and_passes_validation(tmp_path: Path) -> No
         for name, svc in compose(path)["services"].items():
             for vol in svc.get("volumes", []):
                 src = interpolate(vol).split(":", 1)[0]
-                if src.startswith("./") and src != "./pki":  # pki is generated, never committed
-                    assert (DEPLOY / src).is_dir(), f"{path.name}:{name}: {src} is not in deploy/"
+                generated = src == "./pki" or src.startswith("./pki/")  # never committed
+                if src.startswith("./") and not generated:
+                    assert (DEPLOY / src).exists(), f"{path.name}:{name}: {src} is not in deploy/"
 
 
 def test_router_config_is_the_generators_and_loads_in_the_binding_the_router_runs() -> None:
@@ -268,3 +269,13 @@ def test_dev_certificates_for_containers_are_readable_by_the_image_user_and_the_
         assert (out / "router.key").stat().st_mode & 0o077 == 0
     finally:
         subprocess.run(["rm", "-rf", str(base)], check=False)
+
+
+def test_monitor_host_gets_only_the_monitors_credentials() -> None:
+    """A monitor host holds its own config, the CA certificate and the monitor's client key: never a
+    dictionary (every identity's password) nor another identity's key or config."""
+    allowed = {"./zenoh/monitor.json5", "./pki/ca.pem", "./pki/monitor.pem", "./pki/monitor.key"}
+    for name, svc in compose(DEPLOY / "compose.monitor-host.yml")["services"].items():
+        sources = {interpolate(v).split(":", 1)[0] for v in svc.get("volumes", [])}
+        secret = {s for s in sources if s.startswith(("./zenoh", "./pki"))}
+        assert secret == allowed, f"{name} mounts {sorted(secret - allowed)} beyond the monitor's own"

@@ -90,8 +90,14 @@ def test_rogues_never_move_the_robot_and_the_legitimate_cell_runs_clean(tmp_path
     # the monitor's credentials: it may watch (it saw the robot's state) and it tried hard ...
     mon, peer = reports["monitor"], reports["monitor_peer"]
     assert mon["opened"] and mon["states_seen"] > 100 and mon["puts"] > 200, why
-    # ... and as a peer the services linked to it directly: only their own ACLs stood in the way
-    assert peer["opened"] and peer["max_peers"] >= 4 and peer["puts"] > 200, why
+    # ... and as a peer with the monitor's server certificate the services linked to it directly, where
+    # their own ACLs know no "monitor.server": it is nobody there, not even a reader (no state, so no
+    # IPOC to forge an approval for)
+    assert peer["opened"] and peer["max_peers"] >= 4 and peer["states_seen"] == 0, why
+    # the supervisor's user name and real password on the monitor's certificate: the session opens
+    # (TLS and the password are each valid) but the pair is nobody: it may not even watch
+    forged = reports["forged"]
+    assert forged["opened"] and forged["states_seen"] == 0 and forged["statuses_seen"] == 0, why
 
     # robot_gw took no more commands than the supervisor published (the rogues' thousands never came)
     gw, sup = s["counters"]["robot_gw"], s["counters"]["safety_walls"]

@@ -12,6 +12,7 @@ base frame's axes), the order of the paper's axes j = 1..6.
 from __future__ import annotations
 
 import enum
+import secrets
 from typing import Annotated
 
 import msgspec
@@ -85,7 +86,7 @@ class MotionCommand(msgspec.Struct, frozen=True, tag="motion_command", kw_only=T
     stamp_ns: int
     ipoc: int  # the RobotState this answers
     delta: Vec6  # correction for this cycle, base frame: m and rad (x y z rx ry rz)
-    epoch: int = 0  # the publisher's start time (ns): (epoch, seq) grows across restarts
+    epoch: int = 0  # the publisher's run (new_epoch()): seq grows within one run
     velocity: Vec6  # m/s and rad/s after this step
     intention: tuple[Intention, ...] = ()
     b_v: Vec6 = ZERO6  # damping per axis, N s/m or N m s/rad
@@ -104,7 +105,7 @@ class ApprovedCommand(msgspec.Struct, frozen=True, tag="approved_command", kw_on
     stamp_ns: int
     ipoc: int
     delta: Vec6  # m and rad, base frame (x y z rx ry rz)
-    epoch: int = 0  # the supervisor's start time (ns): (epoch, seq) grows across restarts
+    epoch: int = 0  # the supervisor's run (new_epoch()); robot_gw follows the heartbeat's
     command_seq: int = 0  # the MotionCommand it came from (0: a hold the supervisor made)
     zones: tuple[Zone, ...] = ()
     scaled: bool = False  # True when a wall or the speed cap changed the step
@@ -126,7 +127,7 @@ class SafetyStatus(msgspec.Struct, frozen=True, tag="safety_status", kw_only=Tru
     stamp_ns: int
     ok: bool  # False while any watchdog or limit holds the robot
     latched: bool  # a latched stop: only an explicit reset clears it
-    epoch: int = 0  # the supervisor's start time (ns)
+    epoch: int = 0  # the supervisor's run (new_epoch()): the one robot_gw accepts approvals from
     zones: tuple[Zone, ...] = ()
     reasons: tuple[str, ...] = ()
     approved: int = 0  # commands approved so far
@@ -152,6 +153,12 @@ class Reply(msgspec.Struct, frozen=True, tag="reply", kw_only=True):
 
     ok: bool
     detail: str = ""
+
+
+def new_epoch() -> int:
+    """A publisher run's identity: random, non-zero, 63 bits; never derived from a clock, which can step
+    back (a supervisor restarted after its host's clock stepped back used to be refused for good)."""
+    return secrets.randbits(63) | 1
 
 
 Message = Wrench | RobotState | MotionCommand | ApprovedCommand | SafetyStatus | Health | Reply

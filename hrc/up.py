@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -137,6 +138,15 @@ class Cell:
                 if not quiet or p.refused:
                     self.say(f"hrc up: {ev}")
 
+    def drill_env(self) -> dict[str, str]:
+        """A drill's environment: ours plus HRC_PID_<NAME> of every process running now (for a
+        drill such as ``kill -STOP $HRC_PID_ROBOT_GW; sleep 0.008; kill -CONT $HRC_PID_ROBOT_GW``)."""
+        env = dict(os.environ)
+        for name, p in self.procs.items():
+            if p.proc is not None and p.proc.poll() is None:
+                env[f"HRC_PID_{name.upper()}"] = str(p.proc.pid)
+        return env
+
     def run_drills(self, t_rel: float) -> None:
         """Carry out the fault drills that are due ``t_rel`` s after RSI_ON."""
         while self._ats and t_rel >= self._ats[0][0]:
@@ -144,7 +154,7 @@ class Cell:
             t_unix = time.time()
             try:
                 done = subprocess.run(command, shell=True, capture_output=True, text=True,
-                                      timeout=DRILL_TIMEOUT_S)
+                                      timeout=DRILL_TIMEOUT_S, env=self.drill_env())
                 rc, err = done.returncode, done.stderr[-300:]
             except subprocess.TimeoutExpired:
                 rc, err = None, f"still running after {DRILL_TIMEOUT_S:.0f} s: killed"

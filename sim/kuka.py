@@ -260,7 +260,7 @@ class Report:
 
     cycles: int = 0
     replies_ok: int = 0
-    late: int = 0  # cycles without an acceptable reply by the deadline (what <Delay D> reports)
+    late: int = 0  # cycles without an acceptable reply by the deadline (<Delay D> reports these + skipped)
     max_consecutive_late: int = 0
     late_cycles: list[int] = field(default_factory=list)  # indices of the first 100 late cycles
     late_arrivals: int = 0  # replies with the right IPOC that arrived after the deadline
@@ -424,7 +424,9 @@ class KukaStandIn:
                 pkt = write_rob(
                     ipoc, self.pose, rsol=self.rsol if o.send_rsol else None,
                     aipos=o.start_axes if o.send_aipos else None,
-                    delay=rep.late if o.send_delay else None,
+                    # every cycle that had no reply in time: late ones and the ones this stand-in
+                    # skipped while its host stalled it (a real controller never skips: it counts them late)
+                    delay=rep.late + rep.sim_skipped_cycles if o.send_delay else None,
                     extras=_FIELD_EXTRAS if o.field_extras else (), rng=self._rng,
                 )
                 sent_real = time.time_ns()

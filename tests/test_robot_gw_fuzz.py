@@ -80,11 +80,14 @@ def test_fuzzed_datagrams_in_a_valid_4ms_stream_never_stop_the_gateway(
           f"{rep.fuzz_replies}; kernel drops {drops}; mutations {rep.used}\ncounters {c}")
     assert rep.bad_replies == 0, rep.bad_examples  # every answer is one the controller accepts
     assert rep.nonzero_fuzz_replies == 0  # no supervisor: nothing but holds
-    # Every valid packet is answered; the only excuse is a datagram the kernel dropped before
-    # robot_gw could read it (its receive buffer full while the machine stalled), counted apart.
-    # (or a reply dropped at this test's own socket while the test process was descheduled).
-    excused = drops + rep.client_drops
-    assert len(rep.unanswered) <= excused, f"unanswered {rep.unanswered[:20]}, kernel drops {excused}"
+    # Every valid packet is answered; the only excuses are a datagram the kernel dropped before
+    # robot_gw could read it (its receive buffer full while the machine stalled), a reply dropped at
+    # this test's own socket while the test process was descheduled, and a valid packet that had a
+    # newer valid one queued behind it when robot_gw read the socket (past its deadline: not
+    # answered, counted stale_dropped), each counted apart.
+    excused = drops + rep.client_drops + c["stale_dropped"]
+    assert len(rep.unanswered) <= excused, (
+        f"unanswered {rep.unanswered[:20]}, kernel drops {drops}, stale {c['stale_dropped']}")
     if excused:
         print(f"NOTE: the kernel dropped {drops} datagrams at robot_gw's socket, {rep.client_drops} at ours")
     assert c["cycle_errors"] == 0 and c["malformed_internal"] == 0

@@ -24,6 +24,7 @@ from services.robot_gw.gate import (
     CONTINUED,
     CYCLE_OUTCOMES,
     DUPLICATE,
+    EPOCH_CONFLICT,
     EPOCH_MISMATCH,
     FUTURE,
     HOLD,
@@ -35,6 +36,7 @@ from services.robot_gw.gate import (
     RAMP_LIMITED,
     RAMP_MISMATCH,
     STALE,
+    EpochWatch,
     Gate,
     SupervisorView,
     to_rsi,
@@ -168,8 +170,28 @@ def test_supervisor_restart_new_epoch_with_seq_from_one_is_accepted_old_epoch_is
     new = SupervisorView(present=True, heartbeat_age_s=0.0, epoch=8)
     assert g.decide(104, cmd(1, 104, epoch=8), new)[0] == APPLIED
     old = SupervisorView(present=True, heartbeat_age_s=0.0, epoch=7)
-    assert g.decide(108, cmd(901, 108, epoch=7), old)[0] == BRAKING
-    assert g.counters[DUPLICATE] == 1
+    assert g.decide(108, cmd(901, 108, epoch=7), old)[0] == BRAKING  # a replaced run: refused for good
+    assert g.counters[EPOCH_CONFLICT] == 1
+
+
+def test_a_restarted_supervisor_is_followed_whatever_its_epoch_number() -> None:
+    """The epoch is a run's identity, not a time: a smaller one (a clock stepped back) is a new run."""
+    g = gate()
+    assert g.decide(100, cmd(900, 100, epoch=10**18), SupervisorView(True, 0.0, epoch=10**18))[0] == APPLIED
+    back = SupervisorView(present=True, heartbeat_age_s=0.0, epoch=5)
+    assert g.decide(104, cmd(1, 104, epoch=5), back)[0] == APPLIED
+    assert g.decide(108, cmd(1, 108, epoch=5), back)[0] == BRAKING  # seq 1 again: a duplicate
+    assert g.counters[DUPLICATE] == 1 and g.counters["supervisor_epochs"] == 2
+
+
+def test_epoch_watch_holds_while_a_replaced_run_still_beats() -> None:
+    w = EpochWatch()
+    w.observe(7, 0.0)
+    w.observe(8, 1.0)  # a restart: 8 replaces 7
+    assert not w.conflict(1.0)
+    w.observe(7, 1.5)  # the old run is alive after all
+    assert w.conflict(1.6) and w.conflict(2.4) and not w.conflict(2.6)
+    assert w.current == 8 and w.conflicts == 1
 
 
 def test_require_ok_holds_while_the_supervisor_says_not_ok() -> None:
@@ -276,3 +298,87 @@ def test_config_struct_is_frozen() -> None:
     with pytest.raises(AttributeError):
         cfg.max_step_mm = 100.0  # type: ignore[misc]
     assert isinstance(cfg, msgspec.Struct)
+
+
+# --- what the robot executed: its own report (<Delay D>, IPOC gaps) --------------------------------
+V = 0.0005  # m per cycle the approvals ask for: 125 mm/s, reached on the ramp
+
+
+def drive(g: Gate, lost: list[bool], late: list[bool], *, send_delay: bool = True) -> list[float]:
+    """An independent robot: k cycles, packet k lost on the way to the gateway or its reply late.
+
+    Returns the x step the robot executed each cycle (zero for a lost packet or a late reply, the
+    reply's step otherwise); <Delay D> counts those cycles, as KUKA's controller does.
+    """
+    executed: list[float] = []
+    late_count = 0
+    for k, (is_lost, is_late) in enumerate(zip(lost, late, strict=True)):
+        ipoc = 100 + k * STEP
+        if is_lost:
+            executed.append(0.0)
+            late_count += 1
+            continue
+        g.robot_report(ipoc, late_count if send_delay else None)
+        _, corr = g.decide(ipoc, cmd(k + 1, ipoc, delta=(V, 0, 0, 0, 0, 0)), OK)
+        if is_late:
+            executed.append(0.0)
+            late_count += 1
+        else:
+            executed.append(corr[0] / MM_PER_M)
+    ipoc = 100 + len(lost) * STEP  # the next packet tells the gateway about the last reply
+    g.robot_report(ipoc, late_count if send_delay else None)
+    return executed
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.booleans(), st.booleans()).map(
+    lambda lt: (lt[0] and lt[1], lt[1] and not lt[0])), min_size=5, max_size=120).filter(
+    lambda xs: not xs[0][0]))
+def test_a_missed_cycle_costs_the_robots_own_zero_step_and_nothing_more(events) -> None:
+    """Whatever replies the robot missed or packets were lost: every step change the robot executes
+    is within the ramp, except the robot's own zero step in a missed cycle; and the commanded sum
+    (the supervisor's wall reference) is exactly what the robot executed."""
+    lost = [e[0] for e in events]
+    late = [e[1] for e in events]
+    g = gate()
+    executed = drive(g, lost, late)
+    prev = 0.0
+    for k, e in enumerate(executed):
+        robot_zero = lost[k] or late[k]
+        assert robot_zero or abs(e - prev) <= A * (1 + 1e-9) + 1e-12, (k, prev, e)
+        prev = e
+    assert g.commanded[0] == pytest.approx(sum(executed), abs=1e-12)
+
+
+def test_after_a_late_reply_the_ramp_restarts_from_the_robots_zero_step() -> None:
+    n = 40
+    late = [k == 30 for k in range(n)]
+    g = gate()
+    executed = drive(g, [False] * n, late)
+    assert executed[30] == 0.0 and 0 < executed[31] <= A * (1 + 1e-9)  # one jolt, the robot's own
+    assert g.counters["replies_dropped_by_robot"] == 1
+    assert g.commanded[0] == pytest.approx(sum(executed), abs=1e-12)
+
+
+def test_without_delay_an_ipoc_gap_still_restarts_the_ramp_from_zero() -> None:
+    n = 40
+    lost = [k == 30 for k in range(n)]
+    g = gate()
+    executed = drive(g, lost, [False] * n, send_delay=False)
+    assert executed[30] == 0.0 and executed[31] <= A * (1 + 1e-9)
+    assert g.commanded[0] == pytest.approx(sum(executed), abs=1e-12)
+
+
+def test_with_holdon_a_late_cycle_repeats_the_last_executed_step() -> None:
+    g = Gate(ipoc_per_cycle=STEP, max_age_cycles=MAX_AGE, max_step_mm=LIM_MM, max_step_deg=LIM_DEG,
+             heartbeat_stale_s=STALE_S, ts=TS, holdon=True)
+    n = 10  # still on the ramp up: each step longer than the one before
+    for k in range(n):
+        ipoc = 100 + k * STEP
+        g.robot_report(ipoc, 0)
+        g.decide(ipoc, cmd(k + 1, ipoc, delta=(V, 0, 0, 0, 0, 0)), OK)
+    sent, before = g.sent[0], g._executed_before[0]
+    assert sent > before
+    g.robot_report(100 + n * STEP, 1)  # the last reply was late: the robot repeated the one before
+    assert g.prev[0] == before
+    assert g.commanded[0] == pytest.approx(sum(A * (k + 1) for k in range(n - 1)) + before)

@@ -14,7 +14,7 @@ import zenoh
 from common import bus
 from common.bus import HealthState, LatestBox, decode_or_count, percentiles
 from common.cyclecheck import CycleGuard, report_to
-from common.messages import MotionCommand, RobotState, Wrench, decoder, encode
+from common.messages import MotionCommand, RobotState, Wrench, decoder, encode, new_epoch
 from common.runner import Service
 from services.controller.config import ControllerConfig
 from services.controller.pipeline import ControllerCore, as_vec6
@@ -29,7 +29,7 @@ class ControllerShell:
     def __init__(self, svc: Service, config: ControllerConfig) -> None:
         self.core = ControllerCore(config)
         self.lock = threading.Lock()
-        self.epoch = time.time_ns()
+        self.epoch = new_epoch()  # this run's identity (not a time: clocks step)
         self.seq = 0
         self.wrench_box: LatestBox[Wrench] = LatestBox()
         self.compute_us: list[float] = []

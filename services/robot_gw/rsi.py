@@ -82,6 +82,7 @@ class RobPacket:
     rist: tuple[float, float, float, float, float, float]  # X Y Z mm, A B C deg
     delay: int = 0  # <Delay D=..>: the robot's count of late replies (0 if not sent)
     rsol: tuple[float, ...] | None = None  # the robot's set-point, if sent
+    has_delay: bool = False  # the packet carried <Delay>: the late count above is the robot's own
 
 
 def _frame(attrs: dict[str, str], what: str, ipoc: str) -> tuple[float, float, float, float, float, float]:
@@ -249,7 +250,8 @@ def _packet(ipoc_count: int, ipoc_raw: str, rist: dict | None, rsol: dict | None
         if not d.isascii() or not d.isdigit() or len(d) > MAX_IPOC_DIGITS:
             raise RsiError(f"<Delay D> is not a count: {d[:32]!r}", ipoc)
         delay = int(d)
-    return RobPacket(ipoc=ipoc, ipoc_value=int(ipoc), rist=pose, delay=delay, rsol=sol)
+    return RobPacket(ipoc=ipoc, ipoc_value=int(ipoc), rist=pose, delay=delay, rsol=sol,
+                     has_delay=delay_attrs is not None)
 
 
 def parse_rob_reference(data: bytes, max_bytes: int = MAX_PACKET_BYTES) -> RobPacket:

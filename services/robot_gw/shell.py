@@ -1,6 +1,8 @@
 """robot_gw's cycle: one KUKA RSI packet in, one reply out, in time, with the approved correction or a brake.
 
-Receive one <Rob> datagram, publish the RobotState (with the step commanded in the previous reply),
+Receive the newest <Rob> datagram (older ones still queued are dropped: their deadline has passed and
+a reply to them would only be late), account what the robot reports it executed (its <Delay> and
+the IPOC gaps), publish the RobotState (with the step the robot executed in the previous cycle),
 wait (within a budget) for the approved command of this IPOC, let the gate decide (this IPOC's
 approval, the newest approval's horizon, or a braking ramp), encode and send the <Sen> reply to
 the packet's source. The codec (rsi.py) and the decision (gate.py) are pure; this module wires them
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import select
 import socket
 import struct
 import threading
@@ -34,9 +37,12 @@ from .gate import (
     BRAKING,
     BRAKING_EVENTS,
     CONTINUED,
+    DROPPED_BY_ROBOT,
+    NEW_EPOCHS,
     NO_COMMAND,
     RAMP_LIMITED,
     REJECT_REASONS,
+    EpochWatch,
     Gate,
     SupervisorView,
 )
@@ -44,6 +50,7 @@ from .intake import Intake, Invalid, IpocClock
 from .rsi import (
     M_PER_MM,
     RECV_BUFFER_BYTES,
+    RobPacket,
     SenEncoder,
     parse_rsi_config,
     render_extra,
@@ -53,11 +60,12 @@ SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
 """Linux: ask the kernel for each datagram's arrival time (struct timespec, CLOCK_REALTIME)."""
 _TIMESPEC = struct.Struct("@qq")
 _ANC_SIZE = socket.CMSG_SPACE(_TIMESPEC.size)
-_RECV_POLL_S = 0.1  # how often an idle loop looks at the stop flag
+_RECV_POLL_MS = 100  # how often an idle loop looks at the stop flag
+MAX_DRAIN = 256  # datagrams read per wake-up at most (a flood cannot hold the loop)
 _STATS_EVERY_CYCLES = 250  # refresh latency percentiles (in idle slack) this often
 HELD = SupervisorView(present=False, heartbeat_age_s=None)  # the cycle check holds: judged as no supervisor
 COUNTERS = (
-    "packets", "replies", "holds", "malformed_replied", "send_errors", "recv_errors",
+    "packets", "stale_dropped", "replies", "holds", "malformed_replied", "send_errors", "recv_errors",
     "commands_received", "malformed_commands", "status_received",
     "malformed_status", "waited", "wait_timeouts", "applied_same_ipoc", "applied_previous_ipoc",
 )
@@ -86,6 +94,17 @@ def make_encoder(cfg: RobotGwConfig) -> SenEncoder:
     return SenEncoder(sen_type, tag, extras, cfg.max_step_mm, cfg.max_step_deg, cfg.decimals)
 
 
+def robot_holds_on(cfg: RobotGwConfig) -> bool:
+    """Whether a late cycle repeats the last correction (HOLDON=1) instead of applying zero.
+
+    From the robot's RSI config file when the config names one (parsed at start-up; make_encoder has
+    refused it already unless allowed), else the integrator's ``allow_holdon``.
+    """
+    if cfg.rsi_config:
+        return bool(parse_rsi_config(Path(cfg.rsi_config).read_bytes(), allow_holdon=True).holdon)
+    return cfg.allow_holdon
+
+
 class RobotGateway:
     """The RSI cycle: one call per datagram; owns the socket, the gate and the encoder; counts into health."""
 
@@ -101,10 +120,11 @@ class RobotGateway:
             ipoc_per_cycle=cfg.ipoc_per_cycle, max_age_cycles=cfg.max_age_cycles,
             max_step_mm=cfg.max_step_mm, max_step_deg=cfg.max_step_deg,
             heartbeat_stale_s=cfg.heartbeat_stale_s, require_ok=cfg.require_status_ok,
-            ts=cfg.cycle_s, a_max=cfg.a_max, rot_a_max=cfg.rot_a_max,
+            ts=cfg.cycle_s, a_max=cfg.a_max, rot_a_max=cfg.rot_a_max, holdon=robot_holds_on(cfg),
         )
         self.approved: LatestBox[ApprovedCommand] = LatestBox()
         self.status: LatestBox[SafetyStatus] = LatestBox()
+        self.epochs = EpochWatch()  # which supervisor run beats; a replaced one beating again holds
         self.arrived = threading.Event()
         self.supervisor_present = False
         self.budget_ns = int(cfg.wait_budget * cfg.cycle_s * NS_PER_S)
@@ -147,6 +167,7 @@ class RobotGateway:
         except (msgspec.DecodeError, msgspec.ValidationError):
             self.c["malformed_status"] += 1
             return
+        self.epochs.observe(st.epoch, time.monotonic())
         self.status.set(st)
         self.c["status_received"] += 1
 
@@ -160,10 +181,11 @@ class RobotGateway:
         st, _count, t_ns = self.status.get()
         if st is None:
             return SupervisorView(present=self.supervisor_present, heartbeat_age_s=None)
+        now = time.monotonic_ns()
         return SupervisorView(
             present=self.supervisor_present,
-            heartbeat_age_s=(time.monotonic_ns() - t_ns) / NS_PER_S,
-            latched=st.latched, ok=st.ok, epoch=st.epoch,
+            heartbeat_age_s=(now - t_ns) / NS_PER_S,
+            latched=st.latched, ok=st.ok, epoch=st.epoch, conflict=self.epochs.conflict(now / NS_PER_S),
         )
 
     def handle(self, data: bytes | memoryview, addr: tuple, arrival_ns: int) -> None:
@@ -173,9 +195,32 @@ class RobotGateway:
         is the process's wake-up latency, counted in the reply latency but not in the processing time.
         """
         self.t_start = time.time_ns()
+        self.c["packets"] += 1
+        self.cycle_for(self.intake.read(bytes(data), addr[0]), addr, arrival_ns)  # read never raises
+
+    def handle_backlog(self, batch: list[tuple[bytes, int, tuple]]) -> None:
+        """Several datagrams were queued (robot_gw was late): answer only the newest valid <Rob>.
+
+        The older valid ones are past their deadline (the robot has applied zero for them and sent
+        the next): they are counted ``stale_dropped``, not published, not answered. Invalid ones are
+        counted as always; one of them is answered (a hold) only when no valid packet is queued.
+        """
+        self.t_start = time.time_ns()
+        self.c["packets"] += len(batch)
+        read = [(self.intake.read(data, addr[0]), arrival, addr) for data, arrival, addr in batch]
+        valid = [r for r in read if not isinstance(r[0], Invalid)]
+        if valid:
+            pkt, arrival, addr = valid[-1]
+            self.c["stale_dropped"] += len(valid) - 1
+            self.intake.current = pkt  # type: ignore[assignment]  # the packet being handled
+        else:
+            answerable = [r for r in read if r[0].ipoc is not None] or read  # type: ignore[union-attr]
+            pkt, arrival, addr = answerable[-1]
+        self.cycle_for(pkt, addr, arrival)
+
+    def cycle_for(self, pkt: RobPacket | Invalid, addr: tuple, arrival_ns: int) -> None:
+        """The cycle for one packet (or its fail-safe answer if it is invalid)."""
         c = self.c
-        c["packets"] += 1
-        pkt = self.intake.read(bytes(data), addr[0])  # never raises
         if isinstance(pkt, Invalid):
             self.answer_invalid(pkt, addr, arrival_ns)
             return
@@ -185,6 +230,7 @@ class RobotGateway:
         x, y, z, a, b, cc = pkt.rist
         self.seq += 1
         gate = self.gate
+        gate.robot_report(ipoc, pkt.delay if pkt.has_delay else None)  # what it executed since
         self.publish(encode(RobotState(
             seq=self.seq, stamp_ns=time.time_ns(), ipoc=ipoc,
             pose=(x * M_PER_MM, y * M_PER_MM, z * M_PER_MM,
@@ -284,6 +330,9 @@ class RobotGateway:
         h.counters["cycles_at_rest"] = g[AT_REST]
         h.counters["braking_events"] = g[BRAKING_EVENTS]
         h.counters["ramp_limited"] = g[RAMP_LIMITED]
+        h.counters["replies_dropped_by_robot"] = g[DROPPED_BY_ROBOT]
+        h.counters["supervisor_epochs"] = g[NEW_EPOCHS]
+        h.counters["supervisor_epoch_conflicts"] = self.epochs.conflicts
         for r in REJECT_REASONS:
             h.counters[f"rejected_{r}"] = g[r]
         h.counters["clamped_values"] = self.enc.clamped
@@ -318,8 +367,25 @@ def open_socket(bind: str) -> socket.socket:
     with contextlib.suppress(OSError):
         sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     sock.bind((host, port))
-    sock.settimeout(_RECV_POLL_S)
+    sock.setblocking(False)  # the loop waits in poll() and then reads what is queued
     return sock
+
+
+def drain(gw: RobotGateway, sock: socket.socket, buf: bytearray) -> list[tuple[bytes, int, tuple]]:
+    """Every datagram from the robot the socket holds now, oldest first: (data, kernel arrival, addr)."""
+    out = []
+    for _ in range(MAX_DRAIN):
+        try:
+            n, anc, _flags, addr = sock.recvmsg_into((buf,), _ANC_SIZE)
+        except (BlockingIOError, InterruptedError):
+            break
+        except OSError as exc:  # e.g. ICMP port unreachable reported on a later call
+            gw.c["recv_errors"] += 1
+            gw.health.last_error = f"recv failed: {exc.strerror or exc}"
+            continue
+        if gw.intake.admits(addr[0]):  # the robot (robot_ip, or the first valid sender); else counted
+            out.append((bytes(buf[:n]), kernel_arrival_ns(anc), addr))
+    return out
 
 
 def loop(gw: RobotGateway, sock: socket.socket, stopper: Stopper,
@@ -328,26 +394,25 @@ def loop(gw: RobotGateway, sock: socket.socket, stopper: Stopper,
     the GIL switch interval short; this loop collects in its idle slack (every ``gc_every_cycles``
     cycles, and whenever the robot is silent)."""
     buf = bytearray(RECV_BUFFER_BYTES)
-    view = memoryview(buf)
+    poller = select.poll()
+    poller.register(sock, select.POLLIN)
     gc_every = gw.cfg.gc_every_cycles
     cycles = 0
     while not stopper.stopped:
-        try:
-            n, anc, _flags, addr = sock.recvmsg_into((buf,), _ANC_SIZE)
-        except TimeoutError:
+        if not poller.poll(_RECV_POLL_MS):
             gc.collect(1)
             gw.refresh_health()
             continue
-        except OSError as exc:  # e.g. ICMP port unreachable reported on a later call
-            gw.c["recv_errors"] += 1
-            gw.health.last_error = f"recv failed: {exc.strerror or exc}"
+        batch = drain(gw, sock, buf)
+        if not batch:
             continue
-        arrival = kernel_arrival_ns(anc)
-        if not gw.intake.admits(addr[0]):  # not the robot (robot_ip, or the first valid sender)
-            continue
+        data, arrival, addr = batch[-1]
         answered = gw.c["replies"] + gw.c["send_errors"]
         try:
-            gw.handle(view[:n], addr, arrival)
+            if len(batch) == 1:
+                gw.handle(data, addr, arrival)
+            else:  # robot_gw was late: only the newest valid packet is still worth an answer
+                gw.handle_backlog(batch)
         except Exception as exc:  # no datagram may stop the cycle: counted by class, answered
             try:
                 gw.contain(exc, addr, arrival, answered)

@@ -26,6 +26,7 @@ from common.messages import (
     Wrench,
     decoder,
     encode,
+    new_epoch,
 )
 from common.runner import Service
 from common.units import NS_PER_S
@@ -45,7 +46,7 @@ class SafetyShell:
         self.config = config
         self.sup = SafetySupervisor(config)
         self.lock = threading.Lock()  # callbacks may run on several Zenoh threads
-        self.epoch = time.time_ns()
+        self.epoch = new_epoch()  # this run's identity (not a time: clocks step)
         self.ipoc_per_cycle = config.ipoc_per_cycle  # the cell spec's
         self.seq = 0
         self.status_seq = 0

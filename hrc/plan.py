@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import socket
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -204,6 +205,7 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
         "recorder": [],
     }
     netns = dict(args.netns)
+    wraps = dict(getattr(args, "wrap", ()))
     for name in SERVICES:
         svc_common = [*common, *(a for e in peer_listen for a in ("--listen", e))]
         if name in netns:  # another "host": reach the router at its address on that network
@@ -213,6 +215,7 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
                            "--config", str(configs[name]), *svc_args[name])
         if name in netns:
             argv = ["ip", "netns", "exec", netns[name][0], *argv]
+        argv = [*wraps.get(name, ()), *argv]
         procs.append(ProcSpec(name, argv))
     if sim:
         limit = (args.duration or profiles.duration(simcell.scenario(args.scenario))) + SCENARIO_TAIL_S
@@ -240,6 +243,19 @@ def parse_at(text: str) -> tuple[float, str]:
     if t is None or not sep or not command:
         raise argparse.ArgumentTypeError("want SECONDS=COMMAND")
     return t, command
+
+
+def parse_wrap(text: str) -> tuple[str, tuple[str, ...]]:
+    """``SERVICE=COMMAND`` -> (service, the wrapper's argv, put before the service's own; it must exec
+    the service, as env, taskset, faketime or strace do, so that the service keeps its process)."""
+    name, sep, command = text.partition("=")
+    try:
+        argv = tuple(shlex.split(command))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--wrap {text!r}: {exc}") from None
+    if name not in SERVICES or not sep or not argv:
+        raise argparse.ArgumentTypeError(f"want SERVICE=COMMAND, SERVICE one of {', '.join(SERVICES)}")
+    return name, argv
 
 
 def parse_netns(text: str) -> tuple[str, tuple[str, str]]:

@@ -441,6 +441,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    metavar="SERVICE=NETNS@ENDPOINT",
                    help="run SERVICE in network namespace NETNS (another host), connecting to the "
                         "router at ENDPOINT")
+    p.add_argument("--wrap", action="append", default=[], type=plan.parse_wrap, metavar="SERVICE=COMMAND",
+                   help="run SERVICE under a wrapper that execs it (env VAR=..., taskset, faketime, "
+                        "strace), e.g. to give one service a stepped clock")
     p.add_argument("--router-listen", action="append", default=[], metavar="ENDPOINT",
                    help="extra listen endpoint of the embedded router (for other hosts)")
     p.add_argument("--kill", action="append", default=[], type=plan.parse_kill, metavar="SERVICE@SECONDS",

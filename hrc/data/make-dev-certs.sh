@@ -47,25 +47,52 @@ days="${HRC_CERT_DAYS:-30}"
 umask 077
 mkdir -p "$out"
 
+# Every certificate is valid from HRC_CERT_BACKDATE_H hours (default 24) before now: a host whose clock
+# is behind the CA's (a clock stepped back, a host not yet synchronised) still links; with notBefore
+# = now, a clock stepped back by a second made every TLS handshake of the node fail.
+backdate_h="${HRC_CERT_BACKDATE_H:-24}"
+[[ "$backdate_h" =~ ^[0-9]+$ ]] || { echo "make-dev-certs: HRC_CERT_BACKDATE_H must be whole hours" >&2; exit 2; }
+start="$(date -u -d "-$backdate_h hours" +%y%m%d%H%M%SZ)"
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+: > "$work/index.txt"
+openssl rand -hex 16 > "$work/serial"
+cat > "$work/ca.cnf" <<CNF
+[ ca ]
+default_ca = dev
+[ dev ]
+database = $work/index.txt
+new_certs_dir = $work
+serial = $work/serial
+default_md = sha256
+policy = any
+unique_subject = no
+email_in_dn = no
+[ any ]
+commonName = supplied
+[ ca_ext ]
+basicConstraints = critical,CA:TRUE
+keyUsage = critical,keyCertSign,cRLSign
+CNF
+
 if [[ ! -s "$out/ca.pem" || ! -s "$out/ca.key" ]]; then
   openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$out/ca.key" 2>/dev/null
-  openssl req -x509 -new -key "$out/ca.key" -sha256 -days "$days" -subj "/CN=hrc-dev-ca" \
-    -addext "basicConstraints=critical,CA:TRUE" -addext "keyUsage=critical,keyCertSign,cRLSign" \
-    -out "$out/ca.pem" 2>/dev/null
+  openssl req -new -key "$out/ca.key" -subj "/CN=hrc-dev-ca" -out "$work/ca.csr" 2>/dev/null
+  openssl ca -batch -notext -selfsign -config "$work/ca.cnf" -keyfile "$out/ca.key" -in "$work/ca.csr" \
+    -startdate "$start" -days "$days" -extensions ca_ext -out "$out/ca.pem" 2>/dev/null
 fi
 
 # issue NAME CN EKU: one key and certificate signed by the CA
 issue() {
   local name="$1" cn="$2" eku="$3" ext
-  ext="$(mktemp)"
+  ext="$work/$name.ext"
   printf '%s\n' "basicConstraints=critical,CA:FALSE" "keyUsage=critical,digitalSignature" \
     "extendedKeyUsage=$eku" "subjectAltName=$sans" > "$ext"
   rm -f "$out/$name.key"  # a fresh file gets umask 077: no group bits left from an earlier --group run
   openssl genpkey -algorithm EC -pkeyopt ec_paramgen_curve:P-256 -out "$out/$name.key" 2>/dev/null
-  openssl req -new -key "$out/$name.key" -subj "/CN=$cn" -out "$out/$name.csr" 2>/dev/null
-  openssl x509 -req -in "$out/$name.csr" -CA "$out/ca.pem" -CAkey "$out/ca.key" -CAcreateserial \
-    -days "$days" -sha256 -extfile "$ext" -out "$out/$name.pem" 2>/dev/null
-  rm -f "$out/$name.csr" "$ext"
+  openssl req -new -key "$out/$name.key" -subj "/CN=$cn" -out "$work/$name.csr" 2>/dev/null
+  openssl ca -batch -notext -config "$work/ca.cnf" -cert "$out/ca.pem" -keyfile "$out/ca.key" \
+    -in "$work/$name.csr" -startdate "$start" -days "$days" -extfile "$ext" -out "$out/$name.pem" 2>/dev/null
 }
 
 for id in "${ids[@]}"; do
@@ -75,7 +102,6 @@ for id in "${ids[@]}"; do
   issue "$id" "$id" clientAuth
   issue "$id.server" "$id.server" serverAuth
 done
-rm -f "$out/ca.srl"
 chmod 644 "$out"/*.pem
 if [[ -n "$group" ]]; then
   keys=()

@@ -245,11 +245,15 @@ class RobotGateway:
         cmd = box.get()[0]
         fresh = gate.is_new(cmd) and cmd.ipoc >= ipoc
         if moving and gate.supervisor_reason(self.supervisor()) is None and not fresh:
-            t0 = time.time_ns()
-            deadline = arrival_ns + self.budget_ns
+            # The budget counts from the kernel's arrival stamp (CLOCK_REALTIME), the wait itself on the
+            # monotonic clock: a wall-clock step between the two can neither stretch the wait (a step
+            # back used to make it wait for an approval without bound) nor skip it for good.
+            late_ns = min(max(time.time_ns() - arrival_ns, 0), self.budget_ns)
+            t0 = time.monotonic_ns()
+            deadline = t0 + self.budget_ns - late_ns
             c["waited"] += 1
             while True:
-                remaining = deadline - time.time_ns()
+                remaining = deadline - time.monotonic_ns()
                 if remaining <= 0:
                     c["wait_timeouts"] += 1
                     break
@@ -261,7 +265,7 @@ class RobotGateway:
                 cmd = box.get()[0]
                 if gate.is_new(cmd) and cmd.ipoc >= ipoc:
                     break
-            waited = time.time_ns() - t0
+            waited = time.monotonic_ns() - t0
         outcome, corr = gate.decide(ipoc, cmd, self.supervisor()) if moving else gate.decide(ipoc, None, HELD)
         if outcome == AT_REST:
             self._send(self.enc.hold(pkt.ipoc), addr, arrival_ns, waited, hold=True)

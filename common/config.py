@@ -33,9 +33,18 @@ def _reject_non_finite(value: object, where: str) -> None:
 
 
 def from_mapping(data: object, kind: type[T], source: str = "<config>") -> T:
-    """Validate plain data (as YAML gives it) into ``kind``; raises ConfigError with the field path."""
+    """Validate plain data (as YAML gives it) into ``kind``; raises ConfigError with the field path.
+
+    A field ``kind`` once had and no longer has (its ``RETIRED`` ClassVar: name -> what to write
+    now) is refused with that migration message, not as a bare unknown field.
+    """
     if data is None:
         data = {}
+    retired: dict[str, str] = getattr(kind, "RETIRED", {})
+    if isinstance(data, dict):
+        for key in data:
+            if key in retired:
+                raise ConfigError(f"{source}: $.{key}: no longer a setting: {retired[key]}")
     try:
         _reject_non_finite(data, "$")
     except ConfigError as exc:

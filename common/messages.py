@@ -46,8 +46,27 @@ class Zone(enum.IntEnum):
     BEYOND = 2  # beyond the outer wall: no step toward the wall
 
 
+class ForceSample(msgspec.Struct, frozen=True, array_like=True):
+    """One earlier record carried by a Wrench message: what every check of every sample needs."""
+
+    ft_sequence: int  # the sensor's own sample counter (never reset by a request)
+    rdt_sequence: int
+    force: Vec3  # N, sensor frame, biased like the message's own
+    torque: Vec3  # N m, sensor frame
+    valid: bool  # False: an error bit in the status; force and torque are zero then
+    status: int  # the RDT status word
+    recv_ns: int  # time.time_ns() when its datagram was read
+
+
 class Wrench(msgspec.Struct, frozen=True, tag="wrench", kw_only=True):
-    """One force/torque sample in the sensor frame, published by sensor_gw for every record."""
+    """The newest force/torque sample in the sensor frame, and every record since the last message.
+
+    sensor_gw publishes one per robot cycle (docs/ARCHITECTURE.md, timing): its own fields are the
+    newest record; ``earlier`` holds the records between the previous message and this one, oldest
+    first, so that every sample the sensor gave reaches the supervisor's force check, the
+    controller's overload check and the recording. A reader that wants only the newest force reads
+    the message's own fields (a message without ``earlier``, as recorded before, is one record).
+    """
 
     seq: int
     stamp_ns: int
@@ -59,6 +78,13 @@ class Wrench(msgspec.Struct, frozen=True, tag="wrench", kw_only=True):
     ft_sequence: int = 0
     recv_ns: int = 0  # time.time_ns() when the datagram was read
     biased: bool = False  # True once a tare has been applied
+    earlier: tuple[ForceSample, ...] = ()  # the records since the previous message, oldest first
+
+    def samples(self) -> tuple[ForceSample, ...]:
+        """Every record this message carries, oldest first (the earlier ones, then its own)."""
+        own = ForceSample(self.ft_sequence, self.rdt_sequence, self.force, self.torque, self.valid,
+                          self.status, self.recv_ns)
+        return (*self.earlier, own)
 
 
 class RobotState(msgspec.Struct, frozen=True, tag="robot_state", kw_only=True):

@@ -117,6 +117,8 @@ def real_cell_refusal(args: argparse.Namespace) -> str | None:
                                                and args.duration):
         return ("a real cell needs --rsi-bind, --sensor, --config-dir (your identified payload "
                 "and your cell's walls) and --duration; refusing to start")
+    if (args.rsi_bind or args.sensor) and getattr(args, "sensor_fault", None):
+        return "--sensor-fault drills the stand-in sensor; a real cell has none: refusing to start"
     return None
 
 
@@ -194,6 +196,7 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
             "--trace", str(run_dir / "robot-trace.csv"), "--cycle-ms", f"{spec.cycle.cycle_ms:g}",
             "--ipoc-step", str(spec.cycle.ipoc_per_cycle),
             *(["--arm-stiffness", str(args.arm_stiffness)] if args.arm_stiffness else []),
+            *(a for f in getattr(args, "sensor_fault", ()) for a in ("--sensor-fault", f)),
             *(["--duration", str(args.duration)] if args.duration else [])), restart=False))
     sensor = ["--sensor", "127.0.0.1", "--rdt-port", str(ports.rdt), "--http-port", str(ports.http)] if sim \
         else ["--sensor", args.sensor]
@@ -243,6 +246,15 @@ def parse_at(text: str) -> tuple[float, str]:
     if t is None or not sep or not command:
         raise argparse.ArgumentTypeError("want SECONDS=COMMAND")
     return t, command
+
+
+def parse_sensor_fault(text: str) -> str:
+    """``KIND@SECONDS[:DURATION]``, checked now (sim.cell's own parser) and passed to the stand-in."""
+    try:
+        simcell.parse_sensor_fault(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def parse_wrap(text: str) -> tuple[str, tuple[str, ...]]:

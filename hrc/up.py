@@ -350,6 +350,12 @@ def summarise(cell: Cell, elapsed: float) -> dict:
     summary["salvaged"] = salvage_unfinished(rec_dir, since_unix=cell.t_unix_start)
     summary["drills"] = cell.drills
     summary["heartbeat_gaps"] = cell.seen["heartbeat_gaps"]
+    sensor_faults = sim_report.get("sensor_faults", [])
+    if sensor_faults:  # the stand-in sensor's own faults: how the robot braked after each
+        trace = simcell.read_trace(p.trace_file) if p.trace_file.exists() else None
+        summary["sensor_faults"] = [
+            {**f, "braking": motion_metrics.braking_after(trace, f["at_unix"], p.spec.cycle.cycle_s,
+                                                          p.spec.limits.a_max)} for f in sensor_faults]
     if cell.kill_log:
         trace = simcell.read_trace(p.trace_file) if p.trace_file.exists() else None
         alive_log = cell.seen["alive_log"]
@@ -441,6 +447,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    metavar="SERVICE=NETNS@ENDPOINT",
                    help="run SERVICE in network namespace NETNS (another host), connecting to the "
                         "router at ENDPOINT")
+    p.add_argument("--sensor-fault", action="append", default=[], type=plan.parse_sensor_fault,
+                   metavar="KIND@SECONDS[:DURATION]",
+                   help="fault drill of the stand-in sensor that many seconds after RSI_ON: stuck (its "
+                        "values freeze), spike (one sample reads 1030 N more), silent (it sends nothing); "
+                        "DURATION in s (repeatable)")
     p.add_argument("--wrap", action="append", default=[], type=plan.parse_wrap, metavar="SERVICE=COMMAND",
                    help="run SERVICE under a wrapper that execs it (env VAR=..., taskset, faketime, "
                         "strace), e.g. to give one service a stepped clock")

@@ -194,6 +194,8 @@ class AtiStandIn:
         self._honoured = 0
         self._held: bytes | None = None
         self._mute_until = 0.0
+        self._frozen_until = 0.0  # while monotonic time is before this, every record repeats the last counts
+        self._spike: Wrench6 | None = None  # added to the next record only
         self._last_raw = (0,) * 6
         self._sock: socket.socket | None = None
         self._http: ThreadingHTTPServer | None = None
@@ -266,6 +268,27 @@ class AtiStandIn:
         """The honoured stream request (1, 2, ...) each record of :meth:`sent_records` belonged to."""
         return list(self._log_request)
 
+    # --- faults of the sensor itself (hrc up --sensor-fault) -----------------------------------
+    def freeze(self, duration_s: float) -> None:
+        """The values freeze (a stuck ADC or firmware): for ``duration_s`` every record repeats the
+        last counts, noise included, while its sequence numbers go on as usual."""
+        with self._lock:
+            self._frozen_until = time.monotonic() + duration_s
+            self.injected["freezes"] += 1
+
+    def spike(self, wrench: Wrench6) -> None:
+        """The next record only reads ``wrench`` more (N, N m, sensor frame): a one-sample overload."""
+        with self._lock:
+            self._spike = tuple(float(v) for v in wrench)  # type: ignore[assignment]
+            self.injected["spikes"] += 1
+
+    def mute(self, duration_s: float) -> None:
+        """Nothing leaves the sensor for ``duration_s`` (a pulled cable); then it goes on on schedule."""
+        with self._lock:
+            self._mute_until = time.monotonic() + duration_s
+            self.injected["silences"] += 1
+        self._wake.set()
+
     def stall(self, hold_s: float, act_delay_s: float = 0.005, hold_commands: bool = True) -> StallReport:
         """Hold the link for ``hold_s``: what the sensor sends meanwhile is delivered in one burst at
         the end; commands sent to it meanwhile (``hold_commands``) arrive at the end too, and the
@@ -318,6 +341,13 @@ class AtiStandIn:
             self._command(command, count, addr)
         report.t_acted = time.monotonic()
         report.done = True
+
+    def raw_to_si(self, raw: tuple[int, ...]) -> Wrench6:
+        """The wrench (N, N m) that given counts stand for (the inverse of counts_of, to rounding)."""
+        fpu = FORCE_UNIT_N[self.force_units][1]
+        tpu = TORQUE_UNIT_NM[self.torque_units][1]
+        cpf, cpt = self.counts_per_force, self.counts_per_torque
+        return tuple(raw[i] / cpf * fpu if i < 3 else raw[i] / cpt * tpu for i in range(6))  # type: ignore[return-value]
 
     def counts_of(self, w: Wrench6) -> tuple[int, ...]:
         """The counts this stand-in sends for a wrench in SI (no noise, no bias)."""
@@ -504,13 +534,20 @@ class AtiStandIn:
 
     def _record(self, seq: int, t: float, error: bool) -> bytes:
         """One 36-byte record for the sample due at monotonic time ``t``."""
-        w = self.wrench_at(t - self.t_power)
-        sf, st = self.noise_std
-        if sf or st:
-            g = self._rng.gauss
-            w = tuple(w[i] + g(0.0, sf if i < 3 else st) for i in range(6))  # type: ignore[assignment]
-        raw = self.counts_of(w)
-        self._last_raw = raw
+        if time.monotonic() < self._frozen_until:
+            raw = self._last_raw  # frozen: the same counts again, sequence numbers go on
+            w = self.raw_to_si(raw)
+        else:
+            w = self.wrench_at(t - self.t_power)
+            sf, st = self.noise_std
+            if sf or st:
+                g = self._rng.gauss
+                w = tuple(w[i] + g(0.0, sf if i < 3 else st) for i in range(6))  # type: ignore[assignment]
+            if self._spike is not None:
+                w = tuple(a + b for a, b in zip(w, self._spike, strict=True))  # type: ignore[assignment]
+                self._spike = None
+            raw = self.counts_of(w)
+            self._last_raw = raw
         status = self.base_status
         if any(abs(w[i]) > self.ranges[i] for i in range(6)):
             status |= BIT_FT_OUT_OF_RANGE | BIT_ERROR

@@ -13,10 +13,12 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import json
+import math
 import signal
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -86,14 +88,60 @@ def scenario(name: str, duration: float | None = None) -> profiles.AnyProfile:
 SCENARIOS = ("default", "drag", "push", "hold", "soak", "pullback", "tilt")
 
 
+SENSOR_FAULTS = ("stuck", "spike", "silent")
+SPIKE_N = 1030.0  # a one-sample overload along the sensor's x: above the supervisor's raw limit (900 N)
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """A fault of the sensor at scenario time ``at_s``: its values freeze (stuck), one sample reads
+    SPIKE_N more (spike), or nothing is sent (silent), for ``duration_s``."""
+
+    kind: str
+    at_s: float
+    duration_s: float = 0.0
+
+    def apply(self, ati: AtiStandIn) -> None:
+        """Make the stand-in do it, now."""
+        if self.kind == "stuck":
+            ati.freeze(self.duration_s)
+        elif self.kind == "spike":
+            ati.spike((SPIKE_N, 0.0, 0.0, 0.0, 0.0, 0.0))
+        else:
+            ati.mute(self.duration_s)
+
+
+def parse_sensor_fault(text: str) -> SensorFault:
+    """``KIND@SECONDS[:DURATION]`` (KIND: stuck, spike, silent) -> a SensorFault; ValueError if not."""
+    kind, sep, rest = text.partition("@")
+    at, _, dur = rest.partition(":")
+    if kind not in SENSOR_FAULTS or not sep:
+        raise ValueError(f"want KIND@SECONDS[:DURATION] with KIND one of {', '.join(SENSOR_FAULTS)}")
+    try:
+        t = float(at)
+        d = float(dur) if dur else (0.0 if kind == "spike" else 1.0)
+    except ValueError:
+        raise ValueError(f"{text!r}: SECONDS and DURATION are numbers of seconds") from None
+    if not (math.isfinite(t) and t >= 0 and math.isfinite(d) and 0 <= d <= 3600):
+        raise ValueError(f"{text!r}: SECONDS must be >= 0 and DURATION within 0-3600 s")
+    if kind != "spike" and d <= 0:
+        raise ValueError(f"{text!r}: a {kind} sensor needs a DURATION > 0")
+    if kind == "spike" and dur:
+        raise ValueError(f"{text!r}: a spike is one sample: no DURATION")
+    return SensorFault(kind, t, d)
+
+
 class SimCell:
     """KUKA + ATI + operator, coupled through the robot's pose."""
 
     def __init__(self, kuka: KukaOptions, ati: AtiStandIn, profile: profiles.AnyProfile,
                  payload: Load = SIM_PAYLOAD, stop_after: float | None = None,
                  mount_abc: tuple[float, float, float] = SIM_MOUNT_ABC,
-                 arm: CellArm | None = None, trace_path: Path | None = None) -> None:
+                 arm: CellArm | None = None, trace_path: Path | None = None,
+                 sensor_faults: tuple[SensorFault, ...] = ()) -> None:
         self.profile = profile
+        self.sensor_faults = sorted(sensor_faults, key=lambda f: f.at_s)  # still to come
+        self.faults_done: list[dict] = []  # when each was applied (scenario time and unix time)
         self.arm = arm  # closed-loop operator arm instead of the scripted push (sim/operator.py)
         self.stop_after = stop_after if stop_after is not None else profiles.duration(profile)
         self.payload = payload
@@ -150,6 +198,11 @@ class SimCell:
         if self.t0 is None:
             self.t0 = now
         t_rel = now - self.t0
+        while self.sensor_faults and t_rel >= self.sensor_faults[0].at_s:
+            fault = self.sensor_faults.pop(0)
+            fault.apply(self.ati)
+            self.faults_done.append({"kind": fault.kind, "at_s": round(t_rel, 4), "at_unix": time.time(),
+                                     "duration_s": fault.duration_s})
         if self.arm is not None:
             self.arm.force(t_rel, self._pose[0])
         push = float(np.linalg.norm(self.human_wrench(t_rel)))
@@ -167,7 +220,8 @@ class SimCell:
 
     def summary(self, rep: object) -> dict:
         """Report of the KUKA stand-in plus what the motion looked like."""
-        out = {"kuka": _as_dict(rep), "scenario": _phase_list(self.profile)}
+        out = {"kuka": _as_dict(rep), "scenario": _phase_list(self.profile),
+               "sensor_faults": self.faults_done}
         tr = self.trace.array()
         out["motion"] = motion_metrics(tr, self.profile, self.kuka.opts.cycle_s)
         out["motion"].update(settle.release_drift(tr, self.profile, self.kuka.opts.cycle_s))
@@ -249,6 +303,13 @@ def _stop_watchdog(stopper: Stopper) -> None:
     faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
 
 
+def _fault_arg(text: str) -> SensorFault:
+    try:
+        return parse_sensor_fault(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the simulated cell hardware for one scenario."""
     ap = argparse.ArgumentParser(prog="python -m sim.cell", description=__doc__.splitlines()[0])
@@ -268,6 +329,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="operator = closed-loop arm of this stiffness dragging 0.2 m along x and back")
     ap.add_argument("--cycle-ms", type=float, default=4.0,
                     help="the robot's RSI cycle, ms (hrc up passes the cell spec's, as a robot is set up)")
+    ap.add_argument("--sensor-fault", action="append", default=[], type=_fault_arg,
+                    metavar="KIND@T[:DURATION]",
+                    help="the sensor's own fault at scenario time T: stuck (values frozen), spike (one "
+                         f"sample {SPIKE_N:.0f} N more), silent (nothing sent); DURATION in s (repeatable)")
     ap.add_argument("--ipoc-step", type=int, default=None,
                     help="IPOC units per cycle (default: the cycle in ms)")
     args = ap.parse_args(argv)
@@ -288,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
                        ipoc_step=args.ipoc_step)
     arm = None if args.arm_stiffness is None else CellArm(args.arm_stiffness, kuka.cycle_s)
     cell = SimCell(kuka, ati, scenario(args.scenario, args.duration), stop_after=args.duration, arm=arm,
-                   trace_path=args.trace)
+                   trace_path=args.trace, sensor_faults=tuple(args.sensor_fault))
     try:
         print(f"sim cell: sensor on udp {ati.rdt_port}, http {ati.http_port}", file=sys.stderr, flush=True)
         if args.go_file is not None:

@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from common.config import ConfigError, from_mapping
 from services.sensor_gw import netft, rdt
 from services.sensor_gw.config import SensorGwConfig
 from services.sensor_gw.gateway import Processor
@@ -81,30 +82,44 @@ def processor(**kw: object) -> Processor:
     return Processor(CAL, SensorGwConfig(**kw))  # type: ignore[arg-type]
 
 
+def flat(messages: list) -> list:
+    """Every record the messages carry, in order."""
+    return [s for m in messages for s in m.samples()]
+
+
 def test_processor_converts_and_marks_errors_invalid() -> None:
     p = processor()
     good = record_bytes(1, 7, 0, (1_500_000, -2_000_000, 10_000_000, 100_000, 200_000, -300_000))
     bad = record_bytes(2, 8, 1 << 31, (5_000_000,) * 6)
-    w1, w2 = p.drain([(good, 11), (bad, 12)])
+    (msg,) = p.drain([(good, 11), (bad, 12)])  # one message: the newest, and the one before
+    w1, w2 = msg.samples()
     assert w1.valid and w1.force == (1.5, -2.0, 10.0) and w1.torque == pytest.approx((0.1, 0.2, -0.3))
-    assert (w1.rdt_sequence, w1.ft_sequence, w1.recv_ns, w1.seq) == (1, 7, 11, 1)
+    assert (w1.rdt_sequence, w1.ft_sequence, w1.recv_ns, msg.seq) == (1, 7, 11, 1)
     assert not w2.valid and w2.force == (0.0, 0.0, 0.0) and w2.status == 1 << 31
     assert p.invalid == 1
 
 
-def test_processor_skips_to_newest_on_backlog_and_counts() -> None:
-    p = processor(backlog_records=3)
+def test_every_new_record_is_published_in_messages_of_at_most_n_in_order() -> None:
+    p = processor(max_samples_per_message=4)
     batch = [(record_bytes(i, i, 0, (i, 0, 0, 0, 0, 0)), i) for i in range(1, 4)]
-    assert [w.rdt_sequence for w in p.drain(batch)] == [1, 2, 3]  # three is not a backlog
-    batch = [(record_bytes(i, i, 0, (i, 0, 0, 0, 0, 0)), i) for i in range(4, 14)]
-    (w,) = p.drain(batch)
-    assert w.rdt_sequence == 13 and p.skipped == 9 and p.stats.lost == 0
+    (m,) = p.drain(batch)
+    assert m.rdt_sequence == 3 and [s.rdt_sequence for s in m.earlier] == [1, 2]
+    batch = [(record_bytes(i, i, 0, (i, 0, 0, 0, 0, 0)), i) for i in range(4, 14)]  # a backlog of 10
+    out = p.drain(batch)
+    assert [len(m.samples()) for m in out] == [4, 4, 2] and [m.seq for m in out] == [2, 3, 4]
+    assert [s.rdt_sequence for s in flat(out)] == list(range(4, 14))  # none skipped, none reordered
+    assert p.published == 13 and p.messages == 4 and p.stats.lost == 0
+
+
+def test_a_retired_setting_is_refused_with_what_to_write_now() -> None:
+    with pytest.raises(ConfigError, match=r"\$\.backlog_records: no longer a setting: every record"):
+        from_mapping({"backlog_records": 8}, SensorGwConfig, "sensor_gw.yaml")
 
 
 def test_duplicates_and_late_records_are_not_published() -> None:
     p = processor()
     rec = {i: record_bytes(i, i, 0, (0,) * 6) for i in range(1, 5)}
-    out = p.drain([(rec[1], 0), (rec[3], 0), (rec[2], 0), (rec[3], 0), (rec[4], 0)])
+    out = flat(p.drain([(rec[1], 0), (rec[3], 0), (rec[2], 0), (rec[3], 0), (rec[4], 0)]))
     assert [w.rdt_sequence for w in out] == [1, 3, 4]
     assert (p.stats.lost, p.stats.reordered, p.stats.duplicate) == (0, 1, 1)
 
@@ -122,8 +137,10 @@ def test_software_tare_averages_last_valid_samples() -> None:
 def test_no_automatic_tare_unless_configured() -> None:
     batch = [(record_bytes(i, i, 0, (3_000_000, 0, 0, 0, 0, 0)), 0) for i in range(1, 70)]
     assert not any(w.biased for w in processor().drain(batch))
-    out = processor(tare_at_start=True, tare_samples=8, backlog_records=100).drain(batch)
-    assert not out[6].biased and out[8].biased and out[-1].force[0] == pytest.approx(0.0)
+    p = processor(tare_at_start=True, tare_samples=8)
+    out = flat(p.drain(batch))  # the tare falls on the 8th record: the records after it are biased
+    assert out[6].force[0] == pytest.approx(3.0) and out[8].force[0] == pytest.approx(0.0)
+    assert p.biased and out[-1].force[0] == pytest.approx(0.0)
 
 
 bad_length = st.binary(max_size=1500).filter(lambda b: len(b) == 0 or len(b) % 36 or len(b) > 1440)
@@ -134,7 +151,7 @@ any_bytes = st.one_of(st.binary(max_size=200), st.binary(min_size=36, max_size=3
 @settings(max_examples=300, deadline=None)
 @given(st.lists(bad_length, max_size=8))
 def test_malformed_datagrams_are_counted_and_the_next_good_one_is_used(garbage: list[bytes]) -> None:
-    p = processor(backlog_records=1000)
+    p = processor()
     good = record_bytes(1, 1, 0, (2_000_000, 0, 0, 0, 0, 0))
     out = p.drain([(g, 0) for g in garbage] + [(good, 0)])
     assert p.malformed == len(garbage) and p.records == 1
@@ -146,8 +163,8 @@ def test_malformed_datagrams_are_counted_and_the_next_good_one_is_used(garbage: 
 def test_fuzzed_datagrams_never_crash(garbage: list[bytes]) -> None:
     # A 36-byte multiple of garbage is indistinguishable from records: it is decoded and counted
     # as records (its status decides validity); every other length is counted malformed.
-    p = processor(backlog_records=1000)
-    out = p.drain([(g, 0) for g in garbage])
+    p = processor()
+    out = flat(p.drain([(g, 0) for g in garbage]))
     ok = [g for g in garbage if g and len(g) % 36 == 0 and len(g) <= 1440]
     assert p.malformed == len(garbage) - len(ok)
     assert p.records == sum(len(g) // 36 for g in ok)

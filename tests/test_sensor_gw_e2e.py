@@ -19,7 +19,7 @@ from tests import procs
 
 pytestmark = pytest.mark.slow
 
-BASE_CONFIG = "backlog_records: 10000\nstart_retry_s: 0.3\nhealth_window_s: 0.5\n"
+BASE_CONFIG = "start_retry_s: 0.3\nhealth_window_s: 0.5\n"
 
 
 def wait_for(pred: Callable[[], object], timeout: float, what: str) -> object:
@@ -33,18 +33,27 @@ def wait_for(pred: Callable[[], object], timeout: float, what: str) -> object:
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
+def records(msg: Wrench) -> list[Wrench]:
+    """Every record a message carries, one Wrench each (with the message's seq and bias flag)."""
+    return [Wrench(seq=msg.seq, stamp_ns=msg.stamp_ns, force=s.force, torque=s.torque, valid=s.valid,
+                   status=s.status, rdt_sequence=s.rdt_sequence, ft_sequence=s.ft_sequence,
+                   recv_ns=s.recv_ns, biased=msg.biased) for s in msg.samples()]
+
+
 class Collector:
-    """Every Wrench published on the cell's key, decoded."""
+    """Every record published on the cell's key, decoded (one Wrench per record)."""
 
     def __init__(self, session: zenoh.Session, cell: str) -> None:
         self.items: list[Wrench] = []
+        self.messages = 0
         self.lock = threading.Lock()
         self.sub = session.declare_subscriber(Keys(cell).wrench, self._on)
 
     def _on(self, sample: zenoh.Sample) -> None:
         w = decode(sample.payload.to_bytes(), Wrench)
         with self.lock:
-            self.items.append(w)  # type: ignore[arg-type]
+            self.messages += 1
+            self.items.extend(records(w))  # type: ignore[arg-type]
 
     def snapshot(self) -> list[Wrench]:
         with self.lock:
@@ -110,7 +119,7 @@ def test_counts_equal_injected_faults_and_forces_match(gateway, zenoh_hub, cell)
         assert c["reordered"] == ati.injected["reordered"] == 2
         assert c["malformed"] == ati.injected["malformed"] == 2
         assert c["invalid"] == ati.injected["errors"] == 3
-        assert c["skipped"] == 0 and c["stale"] == 0
+        assert c["stale"] == 0 and c["published"] == c["records"] - 3 - 2  # all but duplicates, reordered
         assert h.rates_hz["received"] > 500
         wrenches = got.snapshot()  # first: every record it holds was sent before the log is read
         sent = {ft: (seq, status, counts) for seq, ft, status, counts, _ in ati.sent_records()}

@@ -31,11 +31,11 @@ CONFIG = "health_window_s: 0.5\nsocket_rcvbuf_bytes: 4194304\n"
 STALLS_MS = (100, 150, 200)  # the 80-200 ms, with room for a late silence check; the
 # bench plays 80-200 ms
 ACT_DELAY_S = 0.005
-# The cycle has to run at all: of the new request's records in the second after it began, at least
-# this share is published (the defect published none of them for 2 s; that every one of them was
-# taken as new is asserted exactly by the counters). The 95 % goal is measured in
-# bench/bench_sensor_gw.py --stalls, not asserted here.
-PUBLISHED_FLOOR = 0.2
+# Every record with a new ft_sequence is published (none skipped to a backlog any more, across
+# stream restarts), so of the new request's records in the second after it began at least 95 % are,
+# however late the gateway ran (the defect published none of them for 2 s; before batching, with a
+# backlog skipped to the newest, it was 87 % against an independent sensor).
+PUBLISHED_FLOOR = 0.95
 
 
 @pytest.fixture

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.cell import CellSpec
-from common.messages import ZERO6, MotionCommand, RobotState, Wrench, Zone
+from common.messages import ZERO6, ForceSample, MotionCommand, RobotState, Wrench, Zone
 from core.payload import PayloadParams
 from core.walls import WallAxis, WallParams
 from services.safety_walls.config import SafetyConfig
@@ -151,8 +151,34 @@ def test_invalid_wrench_holds_and_a_long_run_latches() -> None:
     bad = wrench(valid=False)
     assert not fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0)), w=bad).approved
     for _ in range(CONFIG.invalid_wrench_latch):
-        sup.observe_wrench(bad)
+        sup.observe_wrench(bad, None)
     assert sup.latched
+
+
+def test_one_overloaded_record_among_earlier_ones_latches_when_it_arrives() -> None:
+    """The attack: a 1 ms, 1030 N overload between two cycles, never the newest sample of a cycle."""
+    sup = SafetySupervisor(CONFIG)
+    spike = ForceSample(11, 11, (1030.0, 0.0, 0.0), (0.0, 0.0, 0.0), True, 0, 11 * MS)
+    calm = [ForceSample(k, k, (20.0 + 0.01 * k, 0.0, 0.0), (0.0, 0.0, 0.0), True, 0, k * MS)
+            for k in range(10)]
+    msg = msgspec.structs.replace(wrench(), earlier=(*calm, spike), ft_sequence=12, recv_ns=12 * MS)
+    assert fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0)), w=msg).approved  # the newest alone looks fine ...
+    sup.observe_wrench(msg, ZERO6)  # ... every record, as the message arrives
+    assert sup.latched and "raw force 1030 N" in sup.latch_reason
+    assert sup.samples_checked == 12
+    assert not fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0)), w=msg).approved
+
+
+def test_frozen_sensor_data_holds_until_it_moves_again() -> None:
+    sup = SafetySupervisor(CONFIG)
+    frozen = [ForceSample(k, k, (20.0, 0.0, 0.0), (0.0, 0.0, 0.0), True, 0, k * MS) for k in range(60)]
+    sup.observe_wrench(msgspec.structs.replace(wrench(), earlier=tuple(frozen)), ZERO6)
+    v = fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0)))
+    assert not v.approved and v.reasons[0].startswith("sensor data frozen") and not sup.latched
+    live = [ForceSample(60 + k, 60 + k, (20.0 + 0.01 * k, 0.0, 0.0), (0.0, 0.0, 0.0), True, 0, (60 + k) * MS)
+            for k in range(20)]
+    sup.observe_wrench(msgspec.structs.replace(wrench(), earlier=tuple(live)), ZERO6)
+    assert fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0))).approved
 
 
 def test_external_force_over_limit_latches() -> None:

@@ -41,6 +41,17 @@ class ControllerConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_o
         "parameters are derived from it (rotational axes at grip_radius, period from the cell's cycle)"
     )] = msgspec.field(default_factory=lambda: cell_preset("proposed"))
     wrench_timeout: Annotated[float, _d("A wrench older than this means no force, s.", gt=0, le=1.0)] = 0.020
+    overload_force: Annotated[float, _d(
+        "External force (after payload compensation) on any sample since the last cycle above which "
+        "the cycle counts as no force (an impact is not a push; the supervisor latches on its own "
+        "limit), N.", gt=0)] = 250.0
+    overload_torque: Annotated[float, _d("The same for the external torque, N m.", gt=0)] = 80.0
+    frozen_after_s: Annotated[float, _d(
+        "Valid samples whose values stay within frozen_tolerance (or whose ft_sequence does not advance) "
+        "this long mean frozen sensor data: no force until it moves again, s.", gt=0, le=1.0)] = 0.05
+    frozen_tolerance: Annotated[float, _d(
+        "How far (N, N m) values may move and still count as not changing; 0: exactly the same.",
+        ge=0)] = 0.0
     axes_enabled: Annotated[tuple[bool, bool, bool, bool, bool, bool], _d(
         "Axes x y z rx ry rz the model may move (a disabled axis gets no force).")] = (True,) * 6
     realtime: Annotated[bool, _d(

@@ -2,7 +2,9 @@
 
 newest Wrench (sensor frame) -> payload compensation and rotation to the base frame
 (core.payload) -> deadband and admittance model (core.admittance) -> one step per RobotState.
-A missing, stale or invalid wrench counts as no force: the model then stops on its own law.
+A missing, stale or invalid wrench counts as no force: the model then stops on its own law. So do
+frozen sensor data and an overload on any record since the last cycle (every record a Wrench
+message carries goes through :meth:`ControllerCore.observe_wrench`, core.sensorcheck).
 
 The model follows the robot (ModelParams.follow_robot, the cell preset): every RobotState says
 which step robot_gw commanded for the previous IPOC and the walls' eq. 12 factor of the approval
@@ -24,7 +26,8 @@ from common.messages import RobotState, Vec6, Wrench
 from common.units import NS_PER_S
 from core.admittance import AdmittanceModel, StepOut, make_model
 from core.frames import abc_to_matrix
-from core.payload import external_wrench
+from core.payload import external_wrench, wrench_of_payload
+from core.sensorcheck import ForceLimits, Liveness, first_over_limit
 from services.controller.config import ControllerConfig
 
 NO_FORCE: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -46,6 +49,23 @@ class ControllerCore:
         self.followed = 0  # axis-cycles where the model was set to what the robot executed
         self._deadband = tuple(a.deadband for a in config.model.axes)
         self._steps: deque[tuple[int, tuple[float, ...]]] = deque(maxlen=KEPT_STEPS)
+        self.liveness = Liveness(config.frozen_after_s, config.frozen_tolerance)
+        self.limits = ForceLimits(force=config.overload_force, torque=config.overload_torque)
+        self.overload = ""  # why a record since the last cycle was an overload ('' : none)
+        self.overload_cycles = 0
+        self.frozen_cycles = 0
+
+    def observe_wrench(self, wrench: Wrench, pose: Vec6 | None) -> None:
+        """Every record a message carries, as it arrives: the liveness watch, and the overload check
+        at the newest robot pose (remembered until the next cycle)."""
+        samples = wrench.samples()
+        for s in samples:
+            self.liveness.observe(s)
+        if pose is None or self.overload:
+            return
+        r = abc_to_matrix(pose[3:6]) @ self._mount
+        load_f, load_t = wrench_of_payload(r, self.config.payload)
+        self.overload = first_over_limit(samples, load_f, load_t, self.limits)
 
     def follow(self, state: RobotState, wrench: Vec6 = NO_FORCE) -> int:
         """Set the model's velocity to what robot_gw executed where that differs (see the module doc).
@@ -87,6 +107,13 @@ class ControllerCore:
     def human_wrench(self, state: RobotState, wrench: Wrench | None, wrench_age_ns: int) -> Vec6 | None:
         """The operator's wrench in the base frame, or None when there is no usable sample."""
         if wrench is None or not wrench.valid or wrench_age_ns > self.config.wrench_timeout * NS_PER_S:
+            return None
+        if self.overload:  # an impact since the last cycle: not a push to follow
+            self.overload = ""
+            self.overload_cycles += 1
+            return None
+        if self.liveness.frozen:  # the link lives, the data does not
+            self.frozen_cycles += 1
             return None
         r_base_sensor = abc_to_matrix(state.pose[3:6]) @ self._mount
         f, t = external_wrench(wrench.force, wrench.torque, r_base_sensor, self.config.payload)

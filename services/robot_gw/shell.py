@@ -11,11 +11,9 @@ to the UDP socket; services/robot_gw/__main__.py wires it to Zenoh through the s
 
 from __future__ import annotations
 
-import contextlib
 import gc
 import select
 import socket
-import struct
 import threading
 import time
 from collections.abc import Callable
@@ -28,6 +26,7 @@ import zenoh
 from common.bus import HealthState, LatestBox, Stopper
 from common.cyclecheck import CycleGuard, report_to
 from common.messages import ApprovedCommand, RobotState, SafetyStatus, decoder, encode
+from common.udp import ANC_SIZE, kernel_arrival_ns, stamp_arrivals
 from common.units import MS_PER_NS, NS_PER_S, RAD_PER_DEG
 
 from .config import RobotGwConfig
@@ -56,10 +55,6 @@ from .rsi import (
     render_extra,
 )
 
-SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
-"""Linux: ask the kernel for each datagram's arrival time (struct timespec, CLOCK_REALTIME)."""
-_TIMESPEC = struct.Struct("@qq")
-_ANC_SIZE = socket.CMSG_SPACE(_TIMESPEC.size)
 _RECV_POLL_MS = 100  # how often an idle loop looks at the stop flag
 MAX_DRAIN = 256  # datagrams read per wake-up at most (a flood cannot hold the loop)
 _STATS_EVERY_CYCLES = 250  # refresh latency percentiles (in idle slack) this often
@@ -355,21 +350,11 @@ class RobotGateway:
                                       "max": float(arr.max()), "n": float(len(arr))}
 
 
-def kernel_arrival_ns(ancdata: list) -> int:
-    """The datagram's kernel arrival time (ns, CLOCK_REALTIME), or now if the kernel gave none."""
-    for level, kind, data in ancdata:
-        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
-            sec, nsec = _TIMESPEC.unpack_from(data)
-            return sec * NS_PER_S + nsec
-    return time.time_ns()
-
-
 def open_socket(bind: str) -> socket.socket:
     """The UDP socket the robot sends to, with kernel arrival stamps where the OS offers them."""
     host, port = split_host_port(bind)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    with contextlib.suppress(OSError):
-        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    stamp_arrivals(sock)
     sock.bind((host, port))
     sock.setblocking(False)  # the loop waits in poll() and then reads what is queued
     return sock
@@ -380,7 +365,7 @@ def drain(gw: RobotGateway, sock: socket.socket, buf: bytearray) -> list[tuple[b
     out = []
     for _ in range(MAX_DRAIN):
         try:
-            n, anc, _flags, addr = sock.recvmsg_into((buf,), _ANC_SIZE)
+            n, anc, _flags, addr = sock.recvmsg_into((buf,), ANC_SIZE)
         except (BlockingIOError, InterruptedError):
             break
         except OSError as exc:  # e.g. ICMP port unreachable reported on a later call

@@ -48,6 +48,13 @@ class SafetyConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_only=
     arm_after_beats: Annotated[int, _d("Heartbeats sent before the first command is judged.",
                                        ge=1, le=1000)] = 5
     invalid_wrench_latch: Annotated[int, _d("Consecutive invalid wrench samples that latch.", ge=1)] = 25
+    frozen_after_s: Annotated[float, _d(
+        "Valid samples whose six values stay within frozen_tolerance (or whose ft_sequence does not "
+        "advance) for this long mean the sensor's data froze: hold until it moves again, s. A live "
+        "sensor's noise changes some channel within a few samples.", gt=0, le=1.0)] = 0.05
+    frozen_tolerance: Annotated[float, _d(
+        "How far (N, N m) values may move and still count as not changing; 0: exactly the same. Raise "
+        "it above 0 only for a sensor filtered so hard that its noise is below a count.", ge=0)] = 0.0
     resync_tolerance: Annotated[float, _d(
         "The wall reference snaps to the measured pose past this distance, m.", gt=0)] = 0.01
     rot_resync_tolerance: Annotated[float, _d("The same for orientation, rad.", gt=0)] = 0.02

@@ -83,8 +83,9 @@ class SafetyShell:
         msg = decode_or_count(sample, self._dec_wrench, self.health)
         if msg is not None:
             self.wrench_box.set(msg)
-            with self.lock:
-                self.sup.observe_wrench(msg)
+            state = self.state_box.get()[0]
+            with self.lock:  # every record the message carries, at the newest pose
+                self.sup.observe_wrench(msg, state.pose if state is not None else None)
 
     def _on_sensor_alive(self, sample: zenoh.Sample) -> None:
         self.sensor_present = sample.kind == zenoh.SampleKind.PUT
@@ -173,6 +174,9 @@ class SafetyShell:
     def _refresh_health(self, h: HealthState) -> None:
         h.ok = not self.sup.latched and not self.cycle.reported
         h.counters["latched"] = int(self.sup.latched)
+        h.counters["samples_checked"] = self.sup.samples_checked
+        h.counters["sensor_frozen"] = int(self.sup.liveness.frozen)
+        h.counters["sensor_frozen_events"] = self.sup.liveness.events
         h.counters.update(self.cycle.counters())
 
     def run(self) -> None:

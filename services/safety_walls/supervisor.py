@@ -3,9 +3,11 @@
 Pure: no Zenoh, no clock of its own (the shell passes ``now_ns``). Order of the limits, each of
 which can only shrink a step or replace it by a braking one:
 
-1. refuse: latched, non-finite command, stale or missing robot state or wrench, a command that
-   does not answer the newest robot state, external force over its limit (latches); a refusal is
-   a zero step, which robot_gw reaches along its braking ramp (it never jumps to zero);
+1. refuse: latched, non-finite command, stale or missing robot state or wrench, frozen sensor data
+   (core.sensorcheck.Liveness, on every sample), a command that does not answer the newest robot
+   state, external force over its limit on *any* sample since the last command (latches: every
+   record sensor_gw published is checked as it arrives, :meth:`SafetySupervisor.observe_wrench`);
+   a refusal is a zero step, which robot_gw reaches along its braking ramp (it never jumps to zero);
 2. speed cap on the translation and on the rotation (the step scaled as a vector);
 3. the virtual walls of eq. 11-12 on the supervisor's reference pose (the measured pose when
    motion starts, plus every step robot_gw reports it commanded since), which is where the robot
@@ -33,7 +35,8 @@ from common.messages import ONE6, ZERO6, MotionCommand, RobotState, Vec6, Wrench
 from common.units import NS_PER_S
 from core.frames import abc_to_matrix
 from core.horizon import plan_within
-from core.payload import external_wrench
+from core.payload import external_wrench, wrench_of_payload
+from core.sensorcheck import ForceLimits, Liveness, first_over_limit
 from core.walls import orientation_coordinates, wall_steps
 from core.walls import zones as wall_zones
 from services.safety_walls.config import SafetyConfig
@@ -90,12 +93,18 @@ class SafetySupervisor:
     vetoed: int = 0
     zones: tuple[Zone, ...] = (Zone.INSIDE,) * 6
     ref: list[float] | None = None  # wall reference: 3 positions (m) + 3 orientation coords (rad)
+    samples_checked: int = 0  # force samples judged against the limits (every record, not the newest)
     _mount: np.ndarray = field(init=False, repr=False)
+    liveness: Liveness = field(init=False, repr=False)
+    limits: ForceLimits = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self.latched = self.config.start_latched
+        c = self.config
+        self.latched = c.start_latched
         self.latch_reason = "started latched" if self.latched else ""
-        self._mount = abc_to_matrix(self.config.mount.abc)
+        self._mount = abc_to_matrix(c.mount.abc)
+        self.liveness = Liveness(c.frozen_after_s, c.frozen_tolerance)
+        self.limits = ForceLimits(force=c.force_limit, torque=c.torque_limit, raw_force=c.raw_force_limit)
 
     # -- latch -----------------------------------------------------------------------------
     def latch(self, reason: str) -> None:
@@ -128,14 +137,27 @@ class SafetySupervisor:
         """A hold decided outside the rule (the cycle check): a zero step, counted as a veto."""
         return self._hold(reason)
 
-    def observe_wrench(self, wrench: Wrench) -> None:
-        """Count invalid samples as they arrive; a long run of them latches."""
-        if wrench.valid and _finite(wrench.force) and _finite(wrench.torque):
-            self.invalid_wrench_run = 0
-        else:
-            self.invalid_wrench_run += 1
-            if self.invalid_wrench_run >= self.config.invalid_wrench_latch:
-                self.latch(f"{self.invalid_wrench_run} invalid wrench samples in a row")
+    def observe_wrench(self, wrench: Wrench, pose: Vec6 | None) -> None:
+        """Judge every record a message carries, as it arrives: a long run of invalid ones latches,
+        any one over a force limit latches (at the newest robot pose; before the first state nothing
+        can move), and each feeds the liveness watch."""
+        samples = wrench.samples()
+        live = self.liveness
+        for s in samples:
+            if s.valid and _finite(s.force) and _finite(s.torque):
+                self.invalid_wrench_run = 0
+            else:
+                self.invalid_wrench_run += 1
+                if self.invalid_wrench_run >= self.config.invalid_wrench_latch:
+                    self.latch(f"{self.invalid_wrench_run} invalid wrench samples in a row")
+            live.observe(s)
+        if pose is None or not _finite(pose):
+            return
+        self.samples_checked += len(samples)
+        load_f, load_t = wrench_of_payload(abc_to_matrix(pose[3:6]) @ self._mount, self.config.payload)
+        why = first_over_limit(samples, load_f, load_t, self.limits)
+        if why:
+            self.latch(why)
 
     def check_wrench(self, wrench: Wrench, pose: Vec6) -> str:
         """'' if the wrench is sane at this pose, else why not (and latch if it is dangerous)."""
@@ -181,6 +203,8 @@ class SafetySupervisor:
             return self._hold("command does not answer the newest robot state")
         if wrench is None or wrench_age_ns > c.wrench_timeout * NS_PER_S:
             return self._hold("wrench stale")
+        if self.liveness.frozen:
+            return self._hold(self.liveness.reason)
         why = self.check_wrench(wrench, state.pose)
         if why:
             return self._hold(why)

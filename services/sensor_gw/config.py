@@ -6,7 +6,7 @@ Each field's description is in its type (the README table is generated from it:
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
 
 import msgspec
 
@@ -26,6 +26,11 @@ def _d(text: str, **bounds: object) -> msgspec.Meta:
 class SensorGwConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
     """Everything sensor_gw reads from its YAML file (``--sensor``/``--rdt-port``/``--http-port``
     override the first three)."""
+
+    RETIRED: ClassVar[dict[str, str]] = {
+        "backlog_records": "every record is published now, batched per robot cycle (the supervisor "
+                           "checks every one); see max_samples_per_message",
+    }
 
     sensor_host: Annotated[str, _d("Host name or IP address of the ATI sensor (Net F/T, Axia80).",
                                    min_length=1, max_length=253)] = "192.168.1.1"
@@ -48,9 +53,16 @@ class SensorGwConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw
     start_retry_s: Annotated[float, _d(
         "Shortest interval between two start requests (initial retries and restarts after silence), s.",
         ge=0.005, le=10)] = 0.05
-    backlog_records: Annotated[int, _d(
-        "Records in one drain of the socket above which the gateway skips to the newest record "
-        "(the older ones are counted as skipped, never published late).", ge=1, le=10000)] = 8
+    max_samples_per_message: Annotated[int, _d(
+        "Records one Wrench message carries at most (the newest and the earlier ones); a drain that "
+        "finds more (after a stall) publishes them in several messages, oldest first: every record "
+        "is published, none skipped.", ge=1, le=4096)] = 256
+    publish_period_s: Annotated[float, _d(
+        "Period of the Wrench messages while no robot state is heard, s; with robot states they "
+        "follow the robot's own cycle, publish_lead_s before each state is due.", gt=0, le=0.1)] = 0.004
+    publish_lead_s: Annotated[float, _d(
+        "How long before the next robot state is due a Wrench message is published, s: long enough "
+        "for it to reach the controller and the supervisor first.", ge=0, le=0.01)] = 0.0006
     error_mask: Annotated[int, _d(
         "Status bits that make a record invalid (published with valid=False). Default: every named "
         "Axia error bit; see docs/RDT.md.", ge=1, le=0xFFFFFFFF)] = DEFAULT_ERROR_MASK

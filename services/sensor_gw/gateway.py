@@ -1,12 +1,14 @@
 """The gateway's rule, without sockets or Zenoh: datagrams in, Wrench messages out.
 
-One :meth:`Processor.drain` call per socket drain: every record goes through the stream tracker
-(streams.py: which request it belongs to, by rdt_sequence and ft_sequence); the new ones are
-converted to SI (N, N m), biased and turned into Wrench messages, in order. When a drain finds
-more new records than ``backlog_records``, only the newest is published and the older ones are
-counted as ``skipped`` (a late force is worse than a missing one: the consumer's clock is the
-robot's). A record whose status has an error bit becomes ``valid=False``
-with zero force and torque, so that a consumer that forgets to look at ``valid`` sees no push.
+One :meth:`Processor.drain` call per socket drain (once per robot cycle): every record goes
+through the stream tracker (streams.py: which request it belongs to, by rdt_sequence and
+ft_sequence); every new one is converted to SI (N, N m) and biased, and they go out together in
+one Wrench message: the newest as the message's own fields, the others in ``earlier``, oldest
+first (at most ``max_samples_per_message`` per message; a larger drain, after a stall, becomes
+several messages in order). No record is skipped: the supervisor checks every one against the
+force limits, and the newest is what the controller uses. A record whose status has an error bit
+becomes ``valid=False`` with zero force and torque, so that a consumer that forgets to look at
+``valid`` sees no push.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from __future__ import annotations
 import collections
 import time
 
-from common.messages import ZERO6, Reply, Vec6, Wrench
+from common.messages import ZERO6, ForceSample, Reply, Vec6, Wrench
 from services.sensor_gw.config import SensorGwConfig
 from services.sensor_gw.netft import Calibration
 from services.sensor_gw.rdt import RdtError, Record, decode_datagram
@@ -31,7 +33,7 @@ class Processor:
         self.n_per_count = 1.0 / cal.counts_per_n
         self.nm_per_count = 1.0 / cal.counts_per_nm
         self.error_mask = cfg.error_mask
-        self.backlog = cfg.backlog_records
+        self.per_message = cfg.max_samples_per_message
         self.stats = StreamTracker()
         self.bias: Vec6 = ZERO6  # SI, subtracted from every valid sample (software tare)
         self.biased = False
@@ -43,8 +45,8 @@ class Processor:
         self.malformed = 0
         self.records = 0
         self.invalid = 0  # published with valid=False (error status bit)
-        self.skipped = 0  # new records not published because a drain found a backlog
-        self.published = 0
+        self.published = 0  # records published (each in one message, own or earlier)
+        self.messages = 0  # Wrench messages made
         self.tares = 0
         self.last_error = ""
         self.last_status = 0
@@ -66,31 +68,26 @@ class Processor:
             return []
 
     def drain(self, datagrams: list[tuple[bytes, int]]) -> list[Wrench]:
-        """The Wrench messages to publish, in order, for one drain of (datagram, recv_ns) pairs."""
-        fresh: list[tuple[Record, int]] = []
+        """The Wrench messages to publish, in order, for one drain of (datagram, recv_ns) pairs:
+        every new record, in messages of at most ``max_samples_per_message`` records."""
+        fresh: list[ForceSample] = []
         observe = self.stats.observe
         for data, recv_ns in datagrams:
             for rec in self.decode(data):
                 self.records += 1
                 if observe(rec.rdt_sequence, rec.ft_sequence) is Kind.NEW:
-                    fresh.append((rec, recv_ns))
-        if len(fresh) > self.backlog:
-            self.skipped += len(fresh) - 1
-            fresh = fresh[-1:]
-        return [self.wrench(rec, recv_ns) for rec, recv_ns in fresh]
+                    fresh.append(self.sample(rec, recv_ns))
+        n = self.per_message
+        return [self.message(fresh[i:i + n]) for i in range(0, len(fresh), n)]
 
-    def wrench(self, rec: Record, recv_ns: int) -> Wrench:
-        """One record as a Wrench in SI, biased; invalid (zero force) if its status has an error bit."""
-        self.seq += 1
+    def sample(self, rec: Record, recv_ns: int) -> ForceSample:
+        """One record in SI, biased; invalid (zero force) if its status has an error bit."""
         self.published += 1
         self.last_status = status = rec.status
         if status & self.error_mask:
             self.invalid += 1
-            return Wrench(
-                seq=self.seq, stamp_ns=time.time_ns(), force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0),
-                valid=False, status=status, rdt_sequence=rec.rdt_sequence, ft_sequence=rec.ft_sequence,
-                recv_ns=recv_ns, biased=self.biased,
-            )
+            return ForceSample(rec.ft_sequence, rec.rdt_sequence, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), False,
+                               status, recv_ns)
         c = rec.counts
         fn, tn = self.n_per_count, self.nm_per_count
         raw = (c[0] * fn, c[1] * fn, c[2] * fn, c[3] * tn, c[4] * tn, c[5] * tn)
@@ -99,13 +96,17 @@ class Processor:
             self.tare_pending = False
             self.tare_software()
         b = self.bias
-        return Wrench(
-            seq=self.seq, stamp_ns=time.time_ns(),
-            force=(raw[0] - b[0], raw[1] - b[1], raw[2] - b[2]),
-            torque=(raw[3] - b[3], raw[4] - b[4], raw[5] - b[5]),
-            valid=True, status=status, rdt_sequence=rec.rdt_sequence, ft_sequence=rec.ft_sequence,
-            recv_ns=recv_ns, biased=self.biased,
-        )
+        return ForceSample(rec.ft_sequence, rec.rdt_sequence, (raw[0] - b[0], raw[1] - b[1], raw[2] - b[2]),
+                           (raw[3] - b[3], raw[4] - b[4], raw[5] - b[5]), True, status, recv_ns)
+
+    def message(self, samples: list[ForceSample]) -> Wrench:
+        """One Wrench message: the newest sample as its own fields, the others as ``earlier``."""
+        self.seq += 1
+        self.messages += 1
+        s = samples[-1]
+        return Wrench(seq=self.seq, stamp_ns=time.time_ns(), force=s.force, torque=s.torque, valid=s.valid,
+                      status=s.status, rdt_sequence=s.rdt_sequence, ft_sequence=s.ft_sequence,
+                      recv_ns=s.recv_ns, biased=self.biased, earlier=tuple(samples[:-1]))
 
     def tare_software(self) -> Reply:
         """Bias = mean of the last ``tare_samples`` valid samples since the stream (re)started."""

@@ -1,9 +1,11 @@
 """sensor_gw's shell: the calibration, the RDT stream's socket and cycle, tare queries, health.
 
-The cycle is: wait for the socket, drain it, one :meth:`Processor.drain` call, publish. Around it:
-start the stream (0x0002, sample_count 0) and re-send the start while no record comes (a lost
-start, a silent sensor); answer tare queries; stop the stream (0x0000) on exit. The rule
-(counts, conversion, bias, backlog) is services/sensor_gw/gateway.py's Processor.
+The cycle is: sleep until the publish time (tick.py: just before the robot's next state is due,
+once per robot cycle), drain the socket (every datagram with its kernel arrival time), one
+:meth:`Processor.drain` call, publish (one message per cycle with every record since the last).
+Around it: start the stream (0x0002, sample_count 0) and re-send the start while no record comes
+(a lost start, a silent sensor); answer tare queries; stop the stream (0x0000) on exit. The rule
+(counts, conversion, bias, batching) is services/sensor_gw/gateway.py's Processor.
 """
 
 from __future__ import annotations
@@ -11,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import math
 import queue
-import select
 import socket
 import time
 
@@ -21,6 +22,7 @@ from common import bus
 from common.bus import HealthState, Log, Stopper
 from common.messages import Reply, encode
 from common.runner import Refusal, Service
+from common.udp import ANC_SIZE, kernel_arrival_ns, stamp_arrivals
 from common.units import MS_PER_NS, NS_PER_S
 from services.sensor_gw.config import SensorGwConfig
 from services.sensor_gw.gateway import Histogram, Processor
@@ -32,6 +34,7 @@ from services.sensor_gw.rdt import (
     encode_request,
 )
 from services.sensor_gw.sockstat import read_drops
+from services.sensor_gw.tick import PublishClock
 
 SHARE_WINDOW_NS = 200_000_000  # window of the published-share check behind health ok (0.2 s)
 MAX_DATAGRAMS_PER_DRAIN = 4096  # bounds one drain so tare queries and silence checks still run
@@ -101,7 +104,11 @@ class SensorGateway:
         self.kernel_drops = -1  # datagrams dropped on this socket by the kernel; -1 = not measurable
         addr = socket.getaddrinfo(cfg.sensor_host, cfg.rdt_port, socket.AF_INET, socket.SOCK_DGRAM)[0][4]
         self.sock.connect(addr)  # only the sensor's datagrams are accepted by the kernel
+        stamp_arrivals(self.sock)
         self.sock.setblocking(False)
+        period, lead = round(cfg.publish_period_s * NS_PER_S), round(cfg.publish_lead_s * NS_PER_S)
+        self.clock = PublishClock(period, lead)
+        self.ages = Histogram()  # ms from the newest record's arrival to its message's put, this window
         self.tare_queries: queue.SimpleQueue[zenoh.Query] = queue.SimpleQueue()
         self.start_requests = 0
         self.restarts = 0
@@ -121,7 +128,11 @@ class SensorGateway:
             keys.wrench, rate_hz=bus.WRENCH_RATE_MAX_HZ, express=True, priority=zenoh.Priority.REAL_TIME,
             congestion_control=zenoh.CongestionControl.DROP)
         svc.queryable(keys.tare, self.tare_queries.put)
+        svc.subscriber(keys.robot_state, self._on_state)  # its arrival times only: the robot's cycle
         health.extra = self._refresh
+
+    def _on_state(self, _sample: zenoh.Sample) -> None:
+        self.clock.state_arrived(time.monotonic_ns())
 
     def send(self, command: int) -> None:
         """Send one RDT request to the sensor (a send error is counted, the loop retries)."""
@@ -139,11 +150,9 @@ class SensorGateway:
         self.proc.restart()
 
     def run(self) -> None:
-        """The cycle, until SIGTERM/SIGINT: drain, publish, answer tares, watch; the stream is
-        stopped on the way out."""
+        """The cycle, until SIGTERM/SIGINT: sleep until the publish time, drain, publish, answer
+        tares, watch; the stream is stopped on the way out."""
         cfg = self.cfg
-        poller = select.poll()
-        poller.register(self.sock, select.POLLIN)
         now = time.monotonic_ns()
         self._window_mark = (now, 0, 0, 0)
         self._share_mark = (now, 0, 0)
@@ -154,10 +163,15 @@ class SensorGateway:
         scheduling = self.svc.enter_cycle()  # the runner's policy: SCHED_FIFO if asked, gc frozen
         if cfg.realtime:
             self.log("info", "scheduling", detail=scheduling)
+        last = time.monotonic_ns()
         try:
             while not self.stopper.stopped:
-                if poller.poll(10 if self.streaming else 5):
-                    self._drain_socket()
+                due = self.clock.due(last)
+                wait = due - time.monotonic_ns()
+                if wait > 0 and self.stopper.wait(wait / NS_PER_S):
+                    break
+                last = time.monotonic_ns()
+                self._drain_socket()
                 if not self.tare_queries.empty():
                     self._answer_tares()
                 self._watch(time.monotonic_ns())
@@ -167,34 +181,33 @@ class SensorGateway:
             self.sock.close()  # the publisher and the tare queryable: undeclared by the runner
 
     def _drain_socket(self) -> None:
-        """Read what the socket holds (at most MAX_DATAGRAMS_PER_DRAIN), one drain, publish every sample."""
-        proc, sock, publisher, times = self.proc, self.sock, self.publisher, self.times
-        perf, wall = time.perf_counter_ns, time.time_ns
+        """Read what the socket holds (at most MAX_DATAGRAMS_PER_DRAIN, each with its kernel arrival
+        time), one drain, publish the messages (every new record since the last drain)."""
+        proc, sock, publisher = self.proc, self.sock, self.publisher
+        t0 = time.perf_counter_ns()
         batch: list[tuple[bytes, int]] = []
-        read_at: dict[int, int] = {}  # recv_ns -> perf_counter_ns at the read
         for _ in range(MAX_DATAGRAMS_PER_DRAIN):
             try:
-                data = sock.recv(RECV_BYTES)
+                data, anc, _flags, _addr = sock.recvmsg(RECV_BYTES, ANC_SIZE)
             except BlockingIOError:
                 break
             except ConnectionRefusedError:  # ICMP port unreachable from an earlier send
                 continue
-            t_read, recv_ns = perf(), wall()
-            read_at[recv_ns] = t_read
-            batch.append((data, recv_ns))
+            batch.append((data, kernel_arrival_ns(anc)))
         if not batch:
             return
         before = proc.records
         for msg in proc.drain(batch):
             publisher.put(encode(msg))
-            # Time from reading this sample's datagram to its put having returned.
-            times.add((perf() - read_at[msg.recv_ns]) * MS_PER_NS)
+            self.ages.add((time.time_ns() - msg.recv_ns) * MS_PER_NS)
+        self.times.add((time.perf_counter_ns() - t0) * MS_PER_NS)
         if proc.records > before:
             self.last_rx_ns = time.monotonic_ns()
             if not self.streaming:
                 self.streaming = True
                 self.health.ok = True
-                self.log("info", "streaming", start_requests=self.start_requests)
+                self.log("info", "streaming", start_requests=self.start_requests,
+                         follows_robot=self.clock.following(self.last_rx_ns))
 
     def _watch(self, now: int) -> None:
         """Between two drains: silence and restart, the published share, the health window."""
@@ -220,12 +233,15 @@ class SensorGateway:
                 "published_hz": (proc.published - window_published) / span,
                 "sensor_hz": (proc.stats.numbered - window_numbered) / span,
                 "processing": self.times.summary(),
+                "age": self.ages.summary(),
+                "cycle_ms": self.clock.cycle() * MS_PER_NS if self.clock.following(now) else 0.0,
             }
             self._window_mark = (now, proc.records, proc.published, proc.stats.numbered)
             drops = read_drops(self.sock)
             self.kernel_drops = -1 if drops is None else drops
             self.svc.keep_realtime()  # threads Zenoh started since
             self.times = Histogram()
+            self.ages = Histogram()
 
     def _check_share(self, numbered: int, published: int) -> None:
         """Health is not ok while far fewer records are published than the sensor numbered."""
@@ -265,7 +281,7 @@ class SensorGateway:
         p, s = self.proc, self.proc.stats
         health.counters.update(
             records=p.records, datagrams=p.datagrams, published=p.published, malformed=p.malformed,
-            invalid=p.invalid, skipped=p.skipped, lost=s.lost, duplicate=s.duplicate,
+            invalid=p.invalid, messages=p.messages, lost=s.lost, duplicate=s.duplicate,
             reordered=s.reordered, stale=s.stale, resyncs=s.resyncs, tares=p.tares,
             old_stream=s.old_stream, superseded=s.superseded, numbered=s.numbered, runs=s.runs_seen,
             ft_jumps=s.ft_jumps, unanswered_starts=s.unanswered_starts, share_lows=self.share_lows,
@@ -278,6 +294,8 @@ class SensorGateway:
             health.rates_hz.update(received=float(w["received_hz"]), published=float(w["published_hz"]),
                                    sensor=float(w["sensor_hz"]))
             health.latency_ms["processing"] = dict(w["processing"])  # type: ignore[arg-type]
+            health.latency_ms["age"] = dict(w["age"])  # type: ignore[arg-type]
+            health.rates_hz["robot_cycle"] = 1000.0 / float(w["cycle_ms"]) if w["cycle_ms"] else 0.0
         health.ok = self.streaming and not self.share_low
         health.counters["published_share_pct"] = round(100 * self.share)  # over the last 0.2 s
         if self.streaming and self.share_low:

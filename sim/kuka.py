@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -36,6 +37,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 from common.units import DEG_PER_RAD, MM_PER_M, MS_PER_NS, NS_PER_S
+from sim import rsi_config
 from sim.spool import LatencyHistogram
 
 KSS_RSI_TIMEOUT = "KSS29002 RSITimeout"
@@ -594,6 +596,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
                    help="ask for SCHED_FIFO")
     p.add_argument("--report", metavar="FILE", help="write the report as JSON here")
+    p.add_argument("--rsi-config", metavar="FILE",
+                   help="the robot's RSI_EthernetConfig.xml (e.g. from hrc kuka-files): the gateway's "
+                        "address, "
+                        "SENTYPE, the correction and its HOLDON, the SEND list and a noted Timeout come from "
+                        "it, replacing --gateway, --sen-type, --correction-tag, --holdon and --timeout")
     return p
 
 
@@ -613,6 +620,17 @@ def main(argv: list[str] | None = None) -> int:
         delay_cycles=a.delay_cycles, start_pose=a.start_pose, field_extras=a.field_extras, vary=a.vary,
         seed=a.seed, realtime=a.realtime,
     )
+    if a.rsi_config:
+        try:
+            with open(a.rsi_config, "rb") as f:
+                rc = rsi_config.read_rsi_config(f.read())
+        except OSError as exc:
+            print(f"kuka stand-in: --rsi-config {a.rsi_config}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+        except rsi_config.RsiConfigError as exc:
+            print(f"kuka stand-in: --rsi-config {a.rsi_config}: {exc}", file=sys.stderr)
+            return 2
+        opts = dataclasses.replace(opts, **rc.kuka_options())  # type: ignore[arg-type]
     robot = KukaStandIn(opts)
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: robot.stop("signal"))

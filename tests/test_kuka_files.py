@@ -1,22 +1,37 @@
 """``hrc kuka-files``: the robot-side files say what robot_gw is configured with, robot_gw's own RSI
-config parser reads them back to the same reply, and bad inputs are refused with the field's path.
+config parser reads them back to the same reply, the KUKA stand-in runs from them (its own reader,
+sim/rsi_config.py), and bad inputs are refused with the field's path.
+
+The end-to-end test runs robot_gw as a process with the generated RSI_EthernetConfig.xml and the stand-in
+from the same file, over loopback UDP, with a test supervisor that approves a small step every cycle.
 """
 
 from __future__ import annotations
 
+import json
+import socket
+import time
 from pathlib import Path
 
 import msgspec
 import pytest
 import yaml
+import zenoh
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from common.cell import CELL_FILE, load_service
+from common.messages import Keys
+from common.procs import free_port
 from hrc import kuka_files
 from hrc.cli import main as hrc_main
 from services.robot_gw.config import RobotGwConfig
 from services.robot_gw.rsi import parse_rsi_config
 from services.robot_gw.shell import make_encoder
+from sim.rsi_config import RsiConfigError, read_rsi_config
+from tests import procs
 from tests.conftest import REPO
+from tests.test_robot_gw_e2e import DELTA_RSI_X_MM, FakeSupervisor, assert_cycle_ran, wait_token
 
 DEPLOY_CONFIG = REPO / "deploy" / "config"
 EXTRAS = [{"tag": "Stop", "text": "0"}, {"tag": "DiO", "attributes": {"A1": "0", "A2": "0"}}]
@@ -95,7 +110,18 @@ def test_the_program_runs_rsi_at_the_spec_cycle(cycle_s: float, mode: str, tmp_p
     krl = kuka_files.render_krl(side)
     assert f"ret = RSI_ON(#RELATIVE, {mode})" in krl
     assert f"Timeout 50 ({50 * cycle_s:.2f} s at {ms} ms)" in krl
-    assert "Timeout 50:" in kuka_files.render_ethernet_config(side)
+    assert read_rsi_config(kuka_files.render_ethernet_config(side)).timeout == 50
+
+
+def test_the_stand_ins_reader_and_robot_gws_parser_read_the_same_file_alike(tmp_path: Path) -> None:
+    path = config_dir(tmp_path, {"sen_type": "HrcTest", "correction_tag": "Korr", "extras": EXTRAS})
+    text = kuka_files.render_ethernet_config(side_of(load_service(path, RobotGwConfig), timeout_cycles=42))
+    ours, theirs = read_rsi_config(text), parse_rsi_config(text)
+    assert (ours.ip, ours.port, ours.sen_type, ours.correction_tag, ours.send_tags) == \
+        (theirs.ip, theirs.port, theirs.sen_type, theirs.correction_tag, theirs.send_tags)
+    assert ours.correction_holdon is False and ours.timeout == 42
+    opts = ours.kuka_options()
+    assert opts["gateway"] == ("192.168.10.25", 49152) and opts["send_rsol"] and not opts["send_aipos"]
 
 
 # -- refusals -------------------------------------------------------------------------------------
@@ -143,3 +169,131 @@ def test_a_cell_spec_other_than_the_one_robot_gw_names_is_refused(tmp_path: Path
     assert code == 2 and "--cell-spec" in err and "not the cell spec robot_gw's config names" in err
 
 
+# -- the stand-in's reader: property tests ---------------------------------------------------------
+def _generated(sen_type: str = "ImFree", port: int = 49152, timeout: int = 100) -> str:
+    cfg = load_service(DEPLOY_CONFIG / "robot_gw.yaml", RobotGwConfig)
+    cfg = msgspec.structs.replace(cfg, sen_type=sen_type)
+    return kuka_files.render_ethernet_config(side_of(cfg, f"10.1.2.3:{port}", timeout_cycles=timeout))
+
+
+GOOD = _generated().encode()
+
+
+@settings(max_examples=300, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_a_mutated_file_is_read_or_refused_with_a_reason_never_an_exception(data: st.DataObject) -> None:
+    raw = bytearray(GOOD)
+    for _ in range(data.draw(st.integers(1, 6))):
+        op = data.draw(st.sampled_from(["flip", "cut", "insert", "delete"]))
+        i = data.draw(st.integers(0, max(0, len(raw) - 1)))
+        if op == "flip" and raw:
+            raw[i] = data.draw(st.integers(0, 255))
+        elif op == "cut":
+            del raw[i:]
+        elif op == "insert":
+            raw[i:i] = data.draw(st.sampled_from([b"<", b">", b"&", b"<!DOCTYPE x>", b"<![CDATA[x]]>", b"--",
+                                                  b'"', b"<ELEMENT/>", b"\xff", b"</ROOT>", b"&lt;", b" "]))
+        elif raw:
+            del raw[i:i + data.draw(st.integers(1, 40))]
+    try:
+        rc = read_rsi_config(bytes(raw))
+    except RsiConfigError as exc:
+        assert str(exc)  # a reason, never an empty message
+    else:
+        assert rc.correction_tag and 0 < rc.port < 65536 and rc.sen_type
+
+
+@settings(max_examples=200)
+@given(st.text(max_size=400))
+def test_any_text_is_read_or_refused_with_a_reason(text: str) -> None:
+    try:
+        rc = read_rsi_config(text)
+    except RsiConfigError as exc:
+        assert str(exc)
+    else:
+        assert rc.correction_tag and 0 < rc.port < 65536
+
+
+@settings(max_examples=100)
+@given(st.from_regex(r"[A-Za-z0-9_\-]{1,20}", fullmatch=True), st.integers(1, 65535), st.integers(1, 10000))
+def test_what_kuka_files_writes_the_stand_in_reads_back(sen_type: str, port: int, timeout: int) -> None:
+    rc = read_rsi_config(_generated(sen_type, port, timeout))
+    assert (rc.sen_type, rc.port, rc.timeout, rc.ip, rc.correction_tag) == \
+        (sen_type, port, timeout, "10.1.2.3", "RKorr")
+    assert not rc.correction_holdon
+
+
+def test_the_stand_ins_reader_refuses_what_a_robot_would_not_run() -> None:
+    text = GOOD.decode()
+    cases = {
+        "<!DOCTYPE r [<!ENTITY x 'y'>]>" + text: "DTD",
+        text.replace("<SENTYPE>ImFree</SENTYPE>", "<SENTYPE></SENTYPE>"): "SENTYPE is empty",
+        text.replace("<PORT>49152</PORT>", "<PORT>70000</PORT>"): "PORT",
+        text.replace("<IP_NUMBER>10.1.2.3</IP_NUMBER>", "<IP_NUMBER>robot</IP_NUMBER>"): "IP_NUMBER",
+        text.replace("<ONLYSEND>FALSE", "<ONLYSEND>TRUE"): "ONLYSEND",
+        text.replace('TAG="RKorr.C"', 'TAG="RKorr.Q"'): "X Y Z A B C",
+        text.replace('INDX="1" HOLDON="0"', 'INDX="1" HOLDON="2"'): "HOLDON",
+        text.replace("</ROOT>", ""): "never closed",
+        text.replace("ImFree", "Im&bogus;"): "entity",
+    }
+    for bad, words in cases.items():
+        with pytest.raises(RsiConfigError, match=words):
+            read_rsi_config(bad)
+    holding = read_rsi_config(text.replace('"RKorr.X" TYPE="DOUBLE" INDX="1" HOLDON="0"',
+                                           '"RKorr.X" TYPE="DOUBLE" INDX="1" HOLDON="1"'))
+    assert holding.correction_holdon and holding.kuka_options()["holdon"] is True
+
+
+# -- end to end: robot_gw and the stand-in, both from the generated files ----------------------------
+RUN_S = 1.5
+STARTUP_TIMEOUT_S = 60.0
+
+
+@pytest.mark.slow
+def test_robot_gw_and_the_stand_in_run_from_the_generated_files(
+        cell: str, zenoh_endpoint: str, zenoh_hub: zenoh.Session, tmp_path: Path) -> None:
+    port = free_port(socket.SOCK_DGRAM)
+    cfg = config_dir(tmp_path / "cfg", {"sen_type": "HrcTest", "extras": EXTRAS,
+                                        "rsi_bind": f"127.0.0.1:{port}", "realtime": False}, {"name": cell})
+    out = tmp_path / "robot"
+    res = procs.run("hrc", "kuka-files", "--out", str(out), "--robot-gw-config", str(cfg), "--cell", cell,
+                    timeout=120)
+    assert res.returncode == 0, res.stderr
+    xml = out / "RSI_EthernetConfig.xml"
+    gw = procs.start("services.robot_gw", "--cell", cell, "--connect", zenoh_endpoint, "--config", str(cfg),
+                     "--rsi-config", str(xml))
+    sup = None
+    try:
+        wait_token(zenoh_hub, Keys(cell).alive("robot_gw"), timeout=STARTUP_TIMEOUT_S)
+        sup = FakeSupervisor(zenoh_hub, cell, "answer")
+        time.sleep(0.3)
+        report = tmp_path / "kuka.json"
+        robot = procs.run("sim.kuka", "--rsi-config", str(xml), "--duration", str(RUN_S), "--no-realtime",
+                          "--poscorr-mm", "500", "--report", str(report), timeout=RUN_S + 60)
+        rep = json.loads(report.read_text())
+    finally:
+        if sup is not None:
+            sup.close()
+        code, _gw_out, gw_err = procs.stop(gw)
+    text = robot.stdout + robot.stderr
+    print(text)
+    assert code == 0, gw_err[-2000:]
+    assert '"sen_type": "HrcTest"' in gw_err  # robot_gw's ready line: SENTYPE taken from the file
+    assert_cycle_ran(robot.returncode, rep, text, RUN_S)  # no wrong Sen Type, no malformed reply, no timeout
+    assert rep["replies_ok"] >= 0.25 * RUN_S / 0.004, text
+    # the approved 0.02 mm steps reached the robot through the file's correction element
+    assert rep["nonzero_corrections"] > 0, text
+    assert rep["total_correction"][0] == pytest.approx(rep["nonzero_corrections"] * DELTA_RSI_X_MM, abs=1e-6)
+
+
+def test_the_stand_in_takes_the_timeout_from_the_file(tmp_path: Path) -> None:
+    port = free_port(socket.SOCK_DGRAM)  # nobody listens: every cycle is late
+    cfg = config_dir(tmp_path / "cfg", {"rsi_bind": f"127.0.0.1:{port}"})
+    code, _out, err = generate(tmp_path / "robot", "--robot-gw-config", str(cfg), "--timeout", "9")
+    assert code == 0, err
+    report = tmp_path / "kuka.json"
+    res = procs.run("sim.kuka", "--rsi-config", str(tmp_path / "robot" / "RSI_EthernetConfig.xml"),
+                    "--duration", "10", "--no-realtime", "--report", str(report), timeout=60)
+    rep = json.loads(report.read_text())
+    assert res.returncode == 3, res.stdout + res.stderr  # RSI timeout
+    assert rep["max_consecutive_late"] == 9 and "9 late cycles in a row" in rep["error"]

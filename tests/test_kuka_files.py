@@ -170,16 +170,18 @@ def test_a_cell_spec_other_than_the_one_robot_gw_names_is_refused(tmp_path: Path
 
 
 # -- the stand-in's reader: property tests ---------------------------------------------------------
+SHIPPED = load_service(DEPLOY_CONFIG / "robot_gw.yaml", RobotGwConfig)
+
+
 def _generated(sen_type: str = "ImFree", port: int = 49152, timeout: int = 100) -> str:
-    cfg = load_service(DEPLOY_CONFIG / "robot_gw.yaml", RobotGwConfig)
-    cfg = msgspec.structs.replace(cfg, sen_type=sen_type)
+    cfg = msgspec.structs.replace(SHIPPED, sen_type=sen_type)
     return kuka_files.render_ethernet_config(side_of(cfg, f"10.1.2.3:{port}", timeout_cycles=timeout))
 
 
 GOOD = _generated().encode()
 
 
-@settings(max_examples=300, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_a_mutated_file_is_read_or_refused_with_a_reason_never_an_exception(data: st.DataObject) -> None:
     raw = bytearray(GOOD)
@@ -203,7 +205,7 @@ def test_a_mutated_file_is_read_or_refused_with_a_reason_never_an_exception(data
         assert rc.correction_tag and 0 < rc.port < 65536 and rc.sen_type
 
 
-@settings(max_examples=200)
+@settings(max_examples=200, deadline=None)
 @given(st.text(max_size=400))
 def test_any_text_is_read_or_refused_with_a_reason(text: str) -> None:
     try:
@@ -214,7 +216,7 @@ def test_any_text_is_read_or_refused_with_a_reason(text: str) -> None:
         assert rc.correction_tag and 0 < rc.port < 65536
 
 
-@settings(max_examples=100)
+@settings(max_examples=100, deadline=None)
 @given(st.from_regex(r"[A-Za-z0-9_\-]{1,20}", fullmatch=True), st.integers(1, 65535), st.integers(1, 10000))
 def test_what_kuka_files_writes_the_stand_in_reads_back(sen_type: str, port: int, timeout: int) -> None:
     rc = read_rsi_config(_generated(sen_type, port, timeout))

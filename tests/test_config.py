@@ -55,3 +55,11 @@ def test_bad_files_are_refused_with_path_and_reason(tmp_path: Path, text: str, f
 def test_missing_file_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="cannot read"):
         load(tmp_path / "nope.yaml", Sample)
+
+
+def test_a_file_that_is_not_utf8_is_refused_not_a_traceback(tmp_path: Path) -> None:
+    p = tmp_path / "latin1.yaml"
+    p.write_bytes("rate_hz: 5  # Stra\xdfe\n".encode("latin-1"))
+    with pytest.raises(ConfigError, match=r"not UTF-8 text \(byte 18\)") as err:
+        load(p, Sample)
+    assert str(p) in str(err.value)

@@ -40,6 +40,8 @@ def from_mapping(data: object, kind: type[T], source: str = "<config>") -> T:
         _reject_non_finite(data, "$")
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
+    except RecursionError:  # YAML allows an alias inside itself: a: &x [*x]
+        raise ConfigError(f"{source}: $: nested too deeply, or an alias that contains itself") from None
     try:
         return msgspec.convert(data, kind, strict=True)
     except msgspec.ValidationError as exc:

@@ -63,3 +63,10 @@ def test_a_file_that_is_not_utf8_is_refused_not_a_traceback(tmp_path: Path) -> N
     with pytest.raises(ConfigError, match=r"not UTF-8 text \(byte 18\)") as err:
         load(p, Sample)
     assert str(p) in str(err.value)
+
+
+def test_an_alias_that_contains_itself_is_refused_not_a_traceback(tmp_path: Path) -> None:
+    p = write(tmp_path, "walls: &w [*w]\n")
+    with pytest.raises(ConfigError, match="alias that contains itself") as err:
+        load(p, Sample)
+    assert str(p) in str(err.value)

@@ -754,23 +754,49 @@ class Checker:
             return interpolate(s, env, missing)
 
         for name, svc in services.items():
+            where = f"{path}: services.{name}"
             if not isinstance(svc, dict):
-                self.report.add("error", f"{path}: services.{name}", "not a mapping")
+                self.report.add("error", where, "not a mapping")
                 continue
-            resolve = container_resolver(mounts_of(svc, path.parent, expand))
-            image = expand(str(svc.get("image", "")))
-            command = svc.get("command")
-            argv = shlex.split(expand(command)) if isinstance(command, str) else \
-                [expand(str(a)) for a in command] if isinstance(command, list) else []
-            profiles = svc.get("profiles") or []
-            source = f"{path}" + (f" (profile {', '.join(map(str, profiles))})" if profiles else "")
-            self.process(source, str(name), argv, resolve, image, start=True)
-            test = (svc.get("healthcheck") or {}).get("test")
-            if isinstance(test, list) and test and test[0] == "CMD":
-                self.process(f"{path}", f"{name}.healthcheck", [expand(str(a)) for a in test[1:]], resolve,
-                             image, start=False)
+            try:
+                self.compose_service(path, str(name), svc, expand)
+            except ValueError as exc:  # a shape compose itself refuses (a list that is not one, ...)
+                self.report.add("error", where, str(exc))
         for var, message in sorted(missing.items()):
             self.report.add("note", str(path), f"{var} is not set: {message}")
+
+    def compose_service(self, path: Path, name: str, svc: dict[str, Any],
+                        expand: Callable[[str], str]) -> None:
+        """One compose service: its command (a start) and its healthcheck (checked, not a start)."""
+        volumes = svc.get("volumes") or []
+        if not isinstance(volumes, list):
+            raise ValueError(f"volumes: expected a list, got {type(volumes).__name__}")
+        resolve = container_resolver(mounts_of({"volumes": volumes}, path.parent, expand))
+        image = expand(str(svc.get("image", "")))
+        command = svc.get("command")
+        if isinstance(command, str):
+            try:
+                argv = shlex.split(expand(command))
+            except ValueError as exc:
+                raise ValueError(f"command: {exc}") from None
+        elif isinstance(command, list):
+            argv = [expand(str(a)) for a in command]
+        elif command is None:
+            argv = []
+        else:
+            raise ValueError(f"command: expected a string or a list, got {type(command).__name__}")
+        profiles = svc.get("profiles") or []
+        if not isinstance(profiles, list):
+            raise ValueError(f"profiles: expected a list, got {type(profiles).__name__}")
+        source = f"{path}" + (f" (profile {', '.join(map(str, profiles))})" if profiles else "")
+        self.process(source, name, argv, resolve, image, start=True)
+        health = svc.get("healthcheck") or {}
+        if not isinstance(health, dict):
+            raise ValueError(f"healthcheck: expected a mapping, got {type(health).__name__}")
+        test = health.get("test")
+        if isinstance(test, list) and test and test[0] == "CMD":
+            self.process(f"{path}", f"{name}.healthcheck", [expand(str(a)) for a in test[1:]], resolve,
+                         image, start=False)
 
     def run_dir(self) -> None:
         """An ``hrc up`` run (or a bare config folder): the services' YAMLs and zenoh/ side by side."""

@@ -7,11 +7,14 @@ import contextlib
 import io
 import re
 import shutil
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from common.messages import SERVICES
 from hrc import check as chk
@@ -239,6 +242,41 @@ def test_no_traceback_for_broken_input_as_a_process(tmp_path: Path) -> None:
     assert res.returncode == 2, res.stdout + res.stderr
     assert "Traceback" not in res.stdout + res.stderr and res.stderr == ""
     assert "compose.extra.yml: services: no services mapping" in res.stdout
+
+
+MUTABLE = ("config/robot_gw.yaml", "config/cell.yaml", "config/controller.yaml", "config/recorder.yaml",
+           "docker-compose.yml", "compose.safety-host.yml", "zenoh/robot_gw.json5", "zenoh/router-users.txt")
+INSERTS = [b"[", b"{", b":", b"\n  - ", b"\xff", b"&a ", b"*a", b"!!python/object:x", b'"', b"${X:?", b"$",
+           b"\t", b"null", b"1e999", b".nan", b"&x [*x]", b"'"]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_any_mutated_deployment_is_checked_without_an_exception(data: st.DataObject, tmp_path: Path) -> None:
+    with tempfile.TemporaryDirectory(dir=tmp_path) as tmp:
+        check_mutated(data, Path(tmp) / "deploy")
+
+
+def check_mutated(data: st.DataObject, d: Path) -> None:
+    shutil.copytree(DEPLOY, d, symlinks=True, ignore=shutil.ignore_patterns("pki", ".env"))
+    f = d / data.draw(st.sampled_from(MUTABLE))
+    raw = bytearray(f.read_bytes())
+    for _ in range(data.draw(st.integers(1, 6))):
+        i = data.draw(st.integers(0, max(0, len(raw) - 1)))
+        op = data.draw(st.sampled_from(["flip", "cut", "insert", "delete"]))
+        if op == "flip" and raw:
+            raw[i] = data.draw(st.integers(0, 255))
+        elif op == "cut":
+            del raw[i:]
+        elif op == "insert":
+            raw[i:i] = data.draw(st.sampled_from(INSERTS))
+        elif raw:
+            del raw[i:i + data.draw(st.integers(1, 40))]
+    f.write_bytes(bytes(raw))
+    report = chk.check(d)  # never raises: every problem is a finding
+    text = chk.render(report)
+    assert text.splitlines()[-1].startswith(f"hrc check: {d}: ")
+    assert all(f.reason for f in report.findings)
 
 
 # -- the pure parts ---------------------------------------------------------------------------------

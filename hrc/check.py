@@ -502,10 +502,12 @@ def check_credentials(nodes: list[ZenohNode], report: Report) -> None:
         targets = sorted(router_dicts | (service_dicts if n.identity in SERVICES else set()))
         for d in targets:
             entries = read_dictionary(d)
-            if entries.get(n.user) != n.password:
-                what = "no entry for" if n.user not in entries else "another password for"
-                report.add("error", str(d), f"{what} {n.user} than {n.path} gives: a node with this "
-                                            f"dictionary refuses {n.user}'s links")
+            if n.user not in entries:
+                report.add("error", str(d), f"no entry for {n.user} (whom {n.path} authenticates as): a "
+                                            "node with this dictionary refuses its links")
+            elif entries[n.user] != n.password:
+                report.add("error", str(d), f"the password for {n.user} is not the one {n.path} gives: a "
+                                            "node with this dictionary refuses its links")
 
 
 # -- the services -----------------------------------------------------------------------------------

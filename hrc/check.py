@@ -52,7 +52,8 @@ ZENOH_DIR = "zenoh"
 MAX_ROUNDS = 64  # bad top-level fields reported per file, at most
 TLS_FILES = ("root_ca_certificate", "connect_certificate", "connect_private_key", "listen_certificate",
              "listen_private_key")
-OWN_TLS_FILES = TLS_FILES[1:]  # named after the node's identity (<identity>.pem / .key)
+CLIENT_TLS_FILES = TLS_FILES[1:3]  # the identity's client certificate and key: <identity>.pem / .key
+SERVER_TLS_FILES = TLS_FILES[3:]  # its server certificate and key: <server_cn(identity)>.pem / .key
 RUN_DIR_ZENOH = (zenohcfg.ROUTER, *SERVICES, zenohcfg.MONITOR)
 """The Zenoh configs an ``hrc up`` run needs (the operator's is written too, and checked if present)."""
 
@@ -440,9 +441,11 @@ def check_zenoh(path: Path, shown: str, expected: str | None, resolve: Resolver,
         value = tls.get(key) if isinstance(tls, dict) else None
         if value is None:
             continue
-        if key in OWN_TLS_FILES and identity and Path(str(value)).stem != identity:
+        own = identity if key in CLIENT_TLS_FILES else zenohcfg.server_cn(identity) \
+            if key in SERVER_TLS_FILES else None
+        if own and identity and Path(str(value)).stem != own:
             report.add("error", where, f"transport.link.tls.{key} {value}: not {identity}'s own "
-                                       f"({identity}{Path(str(value)).suffix})")
+                                       f"({own}{Path(str(value)).suffix})")
         _check_named_file(str(value), f"transport.link.tls.{key}", where, resolve, report, absent_dirs)
     acl = _get(conf, "access_control/enabled")
     if (expected == zenohcfg.ROUTER or expected in SERVICES) and acl is not True:

@@ -48,8 +48,9 @@ def make_pki(d: Path) -> None:
     pki.mkdir()
     (pki / "ca.pem").write_text("")
     for ident in zenohcfg.IDENTITIES:
-        (pki / f"{ident}.pem").write_text("")
-        (pki / f"{ident}.key").write_text("")
+        for name in (ident, zenohcfg.server_cn(ident)):  # client and server certificates
+            (pki / f"{name}.pem").write_text("")
+            (pki / f"{name}.key").write_text("")
 
 
 def test_the_shipped_deployment_would_start(tmp_path: Path) -> None:

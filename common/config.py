@@ -49,6 +49,8 @@ def from_mapping(data: object, kind: type[T], source: str = "<config>") -> T:
         _reject_non_finite(data, "$")
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
+    except RecursionError:  # YAML allows an alias inside itself: a: &x [*x]
+        raise ConfigError(f"{source}: $: nested too deeply, or an alias that contains itself") from None
     try:
         return msgspec.convert(data, kind, strict=True)
     except msgspec.ValidationError as exc:
@@ -62,6 +64,8 @@ def read_mapping(path: str | Path) -> dict:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text (byte {exc.start})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -15,9 +15,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import functools
 import gc
 import os
 import sys
+import threading
+import time
 from collections.abc import Callable
 from typing import Any, Generic, Literal, TypeVar
 
@@ -38,6 +41,8 @@ EXIT_FAILED = 1  # the service ran but its work failed (e.g. the recorder could 
 EXIT_REFUSED = 2  # a refused config or command line (argparse's code too): hrc.supervise never restarts it
 
 GcPolicy = Literal["default", "freeze", "manual"]
+LINK_TIMEOUT_S = 5.0  # no Zenoh link this long after the session opened: said in the log and health
+LINK_POLL_S = 0.5
 GIL_SWITCH_S = 0.0005
 """A thread waiting for the GIL gets it within 0.5 ms, not Python's 5 ms: the cycle services' choice."""
 
@@ -64,6 +69,7 @@ class Launch(Generic[C]):
     keys: Keys
     zenoh: zenoh.Config
     config_path: str | None = None  # the YAML file the config came from (None: the defaults)
+    connect: tuple[str, ...] = ()  # --connect endpoints (as given; the config file may name others)
 
     def with_config(self, config: C) -> Launch[C]:
         """The same launch with a changed config (a command-line override)."""
@@ -91,7 +97,8 @@ def launch(args: argparse.Namespace, config_type: type[C]) -> Launch[C]:
         zconf = bus.zenoh_config(args.zenoh, args.connect, args.listen, args.mode)
     except (zenoh.ZError, ValueError) as exc:
         raise Refusal(f"--zenoh {args.zenoh}: {exc}") from None
-    return Launch(config=config, keys=keys, zenoh=zconf, config_path=args.config)
+    return Launch(config=config, keys=keys, zenoh=zconf, config_path=args.config,
+                  connect=tuple(args.connect or ()))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,7 +163,9 @@ class Service:
                 self.niceness = os.nice(self.policy.nice)
             if self.policy.switch_interval_s is not None:
                 sys.setswitchinterval(self.policy.switch_interval_s)
+            _zenoh_errors_to_stderr()
             self._session = stack.enter_context(zenoh.open(self.conf.zenoh))
+            threading.Thread(target=self._watch_links, name="link-watch", daemon=True).start()
             stack.callback(setattr, self, "_session", None)
             log_pub = bus.declare_log_publisher(self._session, self.keys, self.name)
             stack.callback(bus.undeclare, log_pub)
@@ -167,6 +176,33 @@ class Service:
 
     def __exit__(self, *exc: object) -> None:
         self._stack.close()
+
+    def _watch_links(self) -> None:
+        """Say, in this service's log and health, when it has no Zenoh link at all: a router that is
+        unreachable or that refused this identity's credentials (a wrong password, a certificate of
+        another identity) otherwise leaves a service that logs "started" and is never heard of."""
+        said = False
+        t0 = time.monotonic()
+        while not self.stopper.wait(LINK_POLL_S):
+            session = self._session
+            if session is None:
+                return
+            try:
+                linked = bool(list(session.info.routers_zid()) or list(session.info.peers_zid()))
+            except zenoh.ZError:
+                return  # the session is closing
+            if not linked and not said and time.monotonic() - t0 >= LINK_TIMEOUT_S:
+                where = ", ".join(self.conf.connect) or "the endpoints of its Zenoh config"
+                message = (f"no Zenoh link after {LINK_TIMEOUT_S:.0f} s to {where}: the router is "
+                           "unreachable or refused this identity's credentials (user, password, "
+                           "certificate); Zenoh's own error lines are above")
+                self.health.last_error = message
+                self.log("error", "no_link", detail=message)
+                said = True
+            elif linked and said:
+                self.health.last_error = ""
+                self.log("info", "linked", after_s=round(time.monotonic() - t0, 2))
+                said = False
 
     # -- declarations: each one undeclared on the way out, in reverse order ------------------------
     def declare(self, entity: E) -> E:
@@ -237,6 +273,13 @@ class Service:
     def stopped(self) -> bool:
         """True once SIGTERM or SIGINT came."""
         return self.stopper.stopped
+
+
+@functools.cache
+def _zenoh_errors_to_stderr() -> None:
+    """Zenoh's own error lines (a refused handshake, a failed link) on stderr, once per process;
+    RUST_LOG still chooses another level."""
+    zenoh.init_log_from_env_or("error")
 
 
 def _fifo() -> bool:

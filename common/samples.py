@@ -7,6 +7,7 @@ import msgspec
 
 from common.messages import (
     ApprovedCommand,
+    ForceSample,
     Health,
     Intention,
     Keys,
@@ -24,7 +25,10 @@ def messages_of_every_type(keys: Keys, seq: int, stamp_ns: int) -> list[tuple[st
     v6 = (0.1 * seq, -0.2, 0.3, 0.0, 0.01, -0.01)
     return [
         (keys.wrench, Wrench(seq=seq, stamp_ns=stamp_ns, force=(1.0, 2.0, float(seq)),
-                             torque=(0.1, 0.2, 0.3), valid=True, rdt_sequence=seq)),
+                             torque=(0.1, 0.2, 0.3), valid=True, rdt_sequence=seq,
+                             earlier=tuple(ForceSample(4 * seq - k, 4 * seq - k, (1.0, 2.0, 0.5 * k),
+                                                       (0.1, 0.2, 0.3), True, 0, stamp_ns - k)
+                                           for k in (3, 2, 1)))),
         (keys.robot_state, RobotState(seq=seq, stamp_ns=stamp_ns, ipoc=seq * 4, pose=v6)),
         (keys.command, MotionCommand(seq=seq, stamp_ns=stamp_ns, ipoc=seq * 4, delta=v6, velocity=v6,
                                      intention=(Intention.ACCELERATION,) * 6, b_v=(120.0,) * 6,

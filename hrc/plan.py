@@ -207,6 +207,8 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
         "safety_walls": [],
         "recorder": [],
     }
+    if getattr(args, "recordings", None):  # another disk for the recordings
+        svc_args["recorder"] = ["--output-dir", str(Path(args.recordings).resolve())]
     netns = dict(args.netns)
     wraps = dict(getattr(args, "wrap", ()))
     for name in SERVICES:

@@ -24,6 +24,7 @@ is printed only when no rule below fires. Each rule and its threshold:
 | sensor | a sensor silence or stream restart after RSI_ON; lost over SENSOR_LOST_MAX_SHARE | sensor |
 | release drift | after a release the part moved on from rest, or never rested (sim/settle.py) | motion |
 | malformed input | any malformed message or datagram counted after RSI_ON | input |
+| recording | the recorder failed to write (a full disk) or missed samples; a file not salvaged | recording |
 | non-finite force | the controller's model was handed any non-finite force component (held at 0) | error |
 
 Kind "timing" is what a loaded machine can cause by scheduling alone; tests that check function
@@ -81,6 +82,7 @@ class RunFacts:
     phase: str = "running"  # where the run was when it ended: starting, running
     ran_s: float | None = None  # seconds from RSI_ON to the end (None: the robot never started)
     extra: dict = field(default_factory=dict)  # figures other modules measured (e.g. fresh_ratio)
+    log_errors: dict[str, str] = field(default_factory=dict)  # service -> last error line of its log
 
 
 STEP_EPS_MM = 1e-9  # a correction component above this is motion
@@ -208,7 +210,9 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
         if s in facts.refusals or (facts.refusals and h is None):
             continue  # a refused start ends the run before every service answers
         if h is None:
-            add(Problem("health", f"{s}: no health answer at the end"))
+            why = facts.log_errors.get(s)
+            said = f"; its log says: {why}" if why else ""
+            add(Problem("health", f"{s}: no health answer at the end{said}"))
         elif h.last_error:
             add(Problem("error", f"{s}: {h.last_error}"))
     for s, msg in facts.refusals.items():
@@ -270,6 +274,14 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
         add(Problem(TIMING, f"{len(seen)} gap(s) longer than {1000 * HEARTBEAT_GAP_S:.0f} ms in the "
                             "heartbeat as hrc up received it, while the supervisor's stamps were regular "
                             f"(delivery, or hrc up's own scheduling; longest {1000 * max(seen):.0f} ms)"))
+    rec = _counters(facts.health.get("recorder"))
+    if rec.get("file_write_errors"):
+        add(Problem("recording", f"the recorder could not write: {rec['file_write_errors']} failed write(s), "
+                                 f"{rec.get('lost', 0)} records not recorded (each file is kept up to its "
+                                 "last whole chunk)"))
+    if rec.get("missed"):
+        add(Problem("recording", f"the recorder missed {rec['missed']} samples (neither live nor from the "
+                                 "publishers' history)"))
     nonfinite = _counters(facts.health.get("controller")).get("nonfinite_forces", 0)
     if nonfinite > 0:  # the shell filters them out before the model: one that got through is a defect
         add(Problem("error", f"controller: its admittance model was handed {nonfinite} non-finite force "

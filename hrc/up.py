@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -66,6 +67,7 @@ class Cell:
         self.events: list[str] = []
         self.drills: list[dict] = []
         self.kill_log: list[tuple[float, str]] = []  # (unix time, service)
+        self.log_errors: dict[str, str] = {}  # service -> the last error line of its log (no health)
         self.session: zenoh.Session | None = None
         self.watch: CellWatch | None = None
         self.health: dict[str, Health] = {}
@@ -126,6 +128,11 @@ class Cell:
         if missing:
             self.say(f"hrc up: services not alive after {READY_TIMEOUT_S:.0f} s: {', '.join(missing)} "
                      f"(logs in {self.plan.logs})")
+            for name in missing:
+                why = last_error_line(self.plan.logs / f"{name}.log")
+                if why:
+                    self.say(f"hrc up: {name}'s log says: {why}")
+                    self.log_errors[name] = why
             return False
         return True
 
@@ -301,7 +308,11 @@ def run(args: argparse.Namespace) -> int:
     if summary.get("recording") and not args.no_plot:
         draw_plot(summary, args)
     if args.summary:
-        Path(args.summary).write_text(json.dumps(summary, indent=2))
+        try:
+            Path(args.summary).write_text(json.dumps(summary, indent=2))
+        except OSError as exc:  # a full disk must not cost the printed summary too
+            summary["problems"].append(f"the summary could not be written to {args.summary}: "
+                                       f"{exc.strerror or exc}")
     if not args.quiet:
         print_summary(summary)
     return exit_code(cell, alive, summary)
@@ -326,7 +337,8 @@ def summarise(cell: Cell, elapsed: float) -> dict:
     """Gather the run's facts (report, health, hrc up's view, traces) and build the summary."""
     p = cell.plan
     sim_report = json.loads(p.report_file.read_text()) if p.report_file.exists() else {}
-    rec_dir = recorder_dir(p.configs.get("recorder"))
+    chosen = getattr(cell.args, "recordings", None)
+    rec_dir = Path(chosen).resolve() if chosen else recorder_dir(p.configs.get("recorder"))
     ev = cell.proc_events()
     gw = cell.health.get("robot_gw")
     extra: dict = {}  # fresh_ratio, stalls, commanded acceleration, braking (hrc/motion_metrics.py)
@@ -342,12 +354,20 @@ def summarise(cell: Cell, elapsed: float) -> dict:
         stopped_by=signal.Signals(cell.signal).name if cell.signal is not None else None,
         phase="running" if cell.t_run is not None else "starting",
         ran_s=None if cell.t_run is None else cell.t_end - cell.t_run, extra=extra,
+        log_errors={**cell.log_errors, **{s: e for s in SERVICES if s not in cell.health
+                                          and (e := last_error_line(p.logs / f"{s}.log"))}},
     )
     summary = build_summary(facts, latches=cell.seen["wall"]["latches"])
     summary["motion"] = {**summary.get("motion", {}), **motion}
     summary.update(cell.seen["wall"])
     summary["recorder_dir"] = str(rec_dir)
-    summary["salvaged"] = salvage_unfinished(rec_dir, since_unix=cell.t_unix_start)
+    summary["salvaged"] = salvage_unfinished(rec_dir, since_unix=cell.t_unix_start, elsewhere=p.run_dir)
+    for entry in summary["salvaged"]:
+        if "error" in entry:
+            text = (f"recording {entry['file']} could not be salvaged: {entry['error']} (the file is kept: "
+                    "python -m services.recorder salvage FILE --out ELSEWHERE)")
+            summary["problems"].append(text)
+            summary["problems_by_kind"].setdefault("recording", []).append(text)
     summary["drills"] = cell.drills
     summary["heartbeat_gaps"] = cell.seen["heartbeat_gaps"]
     sensor_faults = sim_report.get("sensor_faults", [])
@@ -363,6 +383,29 @@ def summarise(cell: Cell, elapsed: float) -> dict:
         for f, (t, _) in zip(summary["faults"], cell.kill_log, strict=True):  # braking, not a zero step
             f["braking"] = motion_metrics.braking_after(trace, t, p.spec.cycle.cycle_s, p.spec.limits.a_max)
     return summary
+
+
+ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def last_error_line(log: Path) -> str:
+    """The last error a service's log holds: its own structured error line, else Zenoh's ERROR line
+    (a refused handshake says so there), shortened; '' when there is none or no log."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()[-400:]
+    except OSError:
+        return ""
+    for line in reversed(lines):
+        text = ANSI.sub("", line).strip()
+        if text.startswith("{") and '"level": "error"' in text:
+            try:
+                rec = json.loads(text)
+            except ValueError:
+                continue
+            return f"{rec.get('event', '')}: {rec.get('detail') or rec.get('error') or ''}"[:400]
+        if " ERROR " in text:
+            return text[text.index(" ERROR ") + 7:][:400]
+    return ""
 
 
 def recorder_dir(config: Path | None) -> Path:
@@ -440,6 +483,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="real robot: robot_gw's RSI address (no stand-ins)")
     p.add_argument("--sensor", metavar="HOST", help="real sensor: the ATI's address (no stand-ins)")
     p.add_argument("--no-plot", action="store_true", help="skip the plot of the recording")
+    p.add_argument("--recordings", metavar="DIR",
+                   help="where the recorder writes its MCAP files (default: <run dir>/recordings)")
     p.add_argument("--at", action="append", default=[], type=plan.parse_at, metavar="SECONDS=COMMAND",
                    help="fault drill: run a shell COMMAND that many seconds after RSI_ON (repeatable), "
                         "e.g. to cut a network link")

@@ -218,3 +218,55 @@ def test_non_finite_floats_are_recorded_as_null(tmp_path: Path) -> None:
     w.close()
     ((_, _, obj, _),) = assert_valid_mcap(Path(w.stats.files[0]))
     assert obj["force"] == [None, 0.0, None]
+
+
+FULL_DISK_SCRIPT = r"""
+import json, resource, signal, sys, time
+from pathlib import Path
+from common.messages import Keys, encode
+from common.samples import messages_of_every_type
+from services.recorder.config import RecorderConfig
+from services.recorder.writer import RecordingWriter
+out, limit, n = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # past the limit a write fails (EFBIG), as ENOSPC would
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+t = [1000.0]
+w = RecordingWriter(RecorderConfig(output_dir=str(out), chunk_bytes=4096, compression="none"), "wcell",
+                    clock=lambda: t[0])
+keys, sent, failed_seen = Keys("wcell"), 0, ""
+for seq in range(1, n + 1):
+    for key, msg in messages_of_every_type(keys, seq, 10 ** 18 + seq):
+        w.write(key, encode(msg), 10 ** 18 + seq)
+        sent += 1
+    t[0] += 0.01
+    w.tick()
+    failed_seen = failed_seen or w.failed
+w.close()
+s = w.stats
+print(json.dumps({"sent": sent, "messages": s.messages, "lost": s.lost, "write_errors": s.write_errors,
+                  "failed": failed_seen, "files": s.files}))
+"""
+
+
+def test_a_full_disk_keeps_the_file_up_to_its_last_whole_chunk_and_counts_the_rest(tmp_path: Path) -> None:
+    """A write that the kernel refuses (here the file-size limit, EFBIG; a full disk gives ENOSPC the
+    same way): no exception leaves the writer, the file is cut back to its last whole chunk, what
+    could not be written is counted, and a salvage gets back exactly what was counted as written."""
+    import subprocess
+    import sys
+
+    limit = 120_000
+    res = subprocess.run([sys.executable, "-c", FULL_DISK_SCRIPT, str(tmp_path / "rec"), str(limit), "400"],
+                         capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1], timeout=60)
+    assert res.returncode == 0, res.stderr[-3000:]
+    r = json.loads(res.stdout.strip().splitlines()[-1])
+    assert r["write_errors"] >= 1 and "large" in r["failed"].lower(), r  # EFBIG: "File too large"
+    assert r["lost"] > 0 and r["messages"] > 0
+    files = [Path(f) for f in r["files"] if Path(f).exists()]
+    assert files and all(f.stat().st_size <= limit for f in files)
+    kept = 0
+    for f in files:
+        dst = tmp_path / (f.stem + ".salvaged.mcap")
+        kept += salvage(f, dst).messages
+        assert_valid_mcap(dst)
+    assert kept == r["messages"], r  # what it counted written is what the file holds

@@ -46,7 +46,8 @@ def main(conf: Launch[RecorderConfig]) -> int:
         shell.run()
         svc.log("info", "stopping", queued=len(shell.intake.queue))
     print(json.dumps({"event": "summary", **shell.summary()}), flush=True)
-    return EXIT_OK if shell.thread.write_errors == 0 else EXIT_FAILED
+    failed = shell.thread.write_errors or shell.writer.stats.write_errors  # a full disk: exit 1
+    return EXIT_OK if not failed else EXIT_FAILED
 
 
 def build_parser() -> argparse.ArgumentParser:

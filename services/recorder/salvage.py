@@ -9,6 +9,7 @@ after a bad record is trusted, since record boundaries past it cannot be known.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import struct
 import zlib
@@ -183,11 +184,14 @@ def has_footer(path: str | Path) -> bool:
         return f.read() == MCAP_MAGIC
 
 
-def salvage_unfinished(rec_dir: str | Path, since_unix: float = 0.0) -> list[dict]:
-    """Salvage every recording in ``rec_dir`` (modified since ``since_unix``) that a killed recorder
-    left without a footer.
+def salvage_unfinished(rec_dir: str | Path, since_unix: float = 0.0,
+                       elsewhere: str | Path | None = None) -> list[dict]:
+    """Salvage every recording in ``rec_dir`` (modified since ``since_unix``) that a killed recorder,
+    or a full disk, left without a footer.
 
-    Returns one entry per salvaged file: the file, its salvaged copy and the messages kept.
+    Each is rewritten beside itself; where that fails (the disk that stopped the recorder is still
+    full) into ``elsewhere`` if that is another file system; a partial output is never left behind.
+    Returns one entry per file: the file, its salvaged copy and the messages kept, or ``error``.
     """
     rec_dir = Path(rec_dir)
     out: list[dict] = []
@@ -196,7 +200,30 @@ def salvage_unfinished(rec_dir: str | Path, since_unix: float = 0.0) -> list[dic
     for p in sorted(rec_dir.glob("*.mcap")):
         if p.name.endswith(".salvaged.mcap") or p.stat().st_mtime < since_unix or has_footer(p):
             continue
-        dst = default_out(p)
-        res = salvage(p, dst)
-        out.append({"file": str(p), "salvaged": str(dst), "messages": int(res.messages)})
+        targets = [default_out(p)]
+        if elsewhere is not None and Path(elsewhere).is_dir() and _other_fs(Path(elsewhere), rec_dir):
+            targets.append(Path(elsewhere) / default_out(p).name)
+        entry: dict = {"file": str(p)}
+        errors = []
+        for dst in targets:
+            try:
+                res = salvage(p, dst)
+            except OSError as exc:
+                errors.append(f"{dst}: {exc.strerror or exc}")
+                with contextlib.suppress(OSError):
+                    dst.unlink()  # never a 0-byte or cut-short copy
+                continue
+            entry.update(salvaged=str(dst), messages=int(res.messages))
+            break
+        else:
+            entry["error"] = "; ".join(errors)
+        out.append(entry)
     return out
+
+
+def _other_fs(a: Path, b: Path) -> bool:
+    """Whether two directories are on different file systems."""
+    try:
+        return a.stat().st_dev != b.stat().st_dev
+    except OSError:
+        return False

@@ -9,6 +9,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 
 import zenoh
 
@@ -21,6 +22,7 @@ from services.recorder.writer import RecordingWriter, recording_summary
 SAMPLE, ALIVE, GONE = 0, 1, 2
 WAKE_S = 0.005  # the writer thread's idle sleep: chunks close within chunk_max_s + this
 TICK_EVERY = 256  # while draining a backlog, check the chunk age every this many messages
+FAILURE_LOG_S = 10.0  # while the disk refuses writes, say so in the log this often (not per record)
 
 
 class Intake:
@@ -62,13 +64,34 @@ class Intake:
 class WriterThread(threading.Thread):
     """Drains the intake into the writer until stopped and the queue is empty, then finishes the file."""
 
-    def __init__(self, intake: Intake, writer: RecordingWriter, health: HealthState) -> None:
+    def __init__(self, intake: Intake, writer: RecordingWriter, health: HealthState,
+                 log: Callable[..., None] = lambda *a, **k: None) -> None:
         super().__init__(name="recorder-writer", daemon=True)
         self.intake = intake
         self.writer = writer
         self.health = health
+        self.log = log
         self.stopping = threading.Event()
-        self.write_errors = 0
+        self.write_errors = 0  # errors the writer did not contain (it contains file errors itself)
+        self._failing_since: float | None = None  # when the writer began failing (monotonic)
+        self._said_at = 0.0
+
+    def watch_failure(self) -> None:
+        """Say a failing disk once, then at most every FAILURE_LOG_S, and when writing works again."""
+        w, now = self.writer, time.monotonic()
+        if w.failed and self._failing_since is None:
+            self._failing_since = self._said_at = now
+            self.health.error(f"recording failed: {w.failed}")
+            self.log("error", "write_failed", detail=w.failed, file_bytes=w.stats.file_bytes)
+        elif w.failed and now - self._said_at >= FAILURE_LOG_S:
+            self._said_at = now
+            self.health.error(f"recording failed: {w.failed}; {w.stats.lost} records not recorded")
+            self.log("error", "still_failing", detail=w.failed, lost=w.stats.lost,
+                     for_s=round(now - self._failing_since, 1))
+        elif not w.failed and self._failing_since is not None:
+            self.log("warn", "writing_again", lost=w.stats.lost,
+                     after_s=round(now - self._failing_since, 1), file=str(w.current_path))
+            self._failing_since = None
 
     def run(self) -> None:
         try:
@@ -110,6 +133,7 @@ class WriterThread(threading.Thread):
         except OSError as exc:
             self.write_errors += 1
             self.health.error(f"chunk close failed: {exc}")
+        self.watch_failure()
 
 
 
@@ -119,7 +143,7 @@ class RecorderShell:
     def __init__(self, svc: Service, cfg: RecorderConfig, writer: RecordingWriter) -> None:
         self.svc, self.cfg, self.writer = svc, cfg, writer
         self.intake = Intake(cfg.queue_max)
-        self.thread = WriterThread(self.intake, writer, svc.health)
+        self.thread = WriterThread(self.intake, writer, svc.health, svc.log)
         self._last = (time.monotonic(), 0, 0)
         svc.health.extra = self._refresh
         # on the way out: after the subscribers below are undeclared, drain the queue, finish the file
@@ -146,8 +170,9 @@ class RecorderShell:
             "history_recovered": ledger.recovered, "history_repeats": ledger.repeats,
             "missed": ledger.missed, "history_queries": self.joiner.queries,
             "history_reply_errors": self.joiner.reply_errors,
+            "file_write_errors": s.write_errors, "lost": s.lost,
         })
-        h.ok = thread.is_alive() and thread.write_errors == 0
+        h.ok = thread.is_alive() and thread.write_errors == 0 and not self.writer.failed
 
     def run(self) -> None:
         """Until stopped: ask every service's health (recorded like a sample), keep the rates."""

@@ -11,11 +11,16 @@ is ``mcap.writer.Writer.flush()``: the compressed Chunk record and its MessageIn
 written, then the Python buffer is flushed to the OS (and fsync'ed if configured). A kill -9 loses
 only the chunk still open, i.e. at most ``chunk_max_s`` plus one wake-up period of messages; a
 salvage (services.recorder.salvage) rewrites everything up to there as a valid file.
+
+A full disk (or any failed write): the file is cut back to its last whole chunk (a truncate needs no
+space), so it stays salvageable; the writer stops writing, counts what it could not write
+(``lost``), says why in ``failed``, and tries a new file every RETRY_S.
 """
 
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import os
 import time
@@ -37,6 +42,7 @@ from services.recorder.scene import SceneDeriver, SceneParams
 UINT32_MASK = 0xFFFF_FFFF  # MCAP's Message.sequence is a uint32; the full seq stays in the JSON
 RECORD_OVERHEAD = 31  # bytes of an MCAP Message record besides its data (opcode, length, header)
 NEVER = 1 << 62  # a chunk size the mcap writer never reaches: chunks are closed here
+RETRY_S = 5.0  # after a failed write, a new file is tried this often
 
 COMPRESSION: dict[str, CompressionType] = {
     "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE,
@@ -57,6 +63,8 @@ class WriterStats:
     log_unparsed: int = 0  # log lines that were not a JSON object (kept as text)
     chunks: int = 0
     files: list[str] = field(default_factory=list)
+    write_errors: int = 0  # failed writes (each one ends a file; see RecordingWriter.failed)
+    lost: int = 0  # records that could not be written (the open chunk at a failure, and after it)
 
 
 @dataclass
@@ -205,6 +213,10 @@ class RecordingWriter(Transcoder):
         self._schema_ids: dict[str, int] = {}
         self._pending = 0  # uncompressed bytes in the open chunk
         self._chunk_t0: float | None = None  # clock() of the open chunk's first message
+        self._chunk_messages = 0  # records in the open chunk
+        self._good_bytes = 0  # the current file's size up to its last whole chunk
+        self._retry_at = 0.0
+        self.failed = ""  # why the last write failed, while the writer cannot write ('' : it can)
         self.closed = False
 
     # ----------------------------------------------------------------------------- public API
@@ -214,18 +226,24 @@ class RecordingWriter(Transcoder):
         if self._mcap is None:
             return
         now = self.clock()
-        if self._chunk_t0 is not None and now - self._chunk_t0 >= self.config.chunk_max_s:
-            self._close_chunk()
-        if (
-            self._mcap is not None and self.config.rotate_s > 0
-            and now - self._file_t0 >= self.config.rotate_s and self._file_messages > 0
-        ):
-            self._finish_file()
+        try:
+            if self._chunk_t0 is not None and now - self._chunk_t0 >= self.config.chunk_max_s:
+                self._close_chunk()
+            if (
+                self._mcap is not None and self.config.rotate_s > 0
+                and now - self._file_t0 >= self.config.rotate_s and self._file_messages > 0
+            ):
+                self._finish_file()
+        except OSError as exc:
+            self._fail(exc)
 
     def close(self) -> None:
         """Finish the current file (summary, indexes, footer); the writer is done after this."""
         if not self.closed:
-            self._finish_file()
+            try:
+                self._finish_file()
+            except OSError as exc:
+                self._fail(exc)
             self.closed = True
 
     @property
@@ -236,23 +254,62 @@ class RecordingWriter(Transcoder):
     # ----------------------------------------------------------------------------- internals
 
     def _add(self, topic: str, schema: str, data: bytes, log_ns: int, publish_ns: int, seq: int) -> None:
-        if self._mcap is None:
-            self._open_file()
-        mcap = self._mcap
-        assert mcap is not None
-        channel = self._channel_ids.get(topic)
-        if channel is None:
-            channel = self._register(topic, schema)
-        mcap.add_message(channel_id=channel, log_time=log_ns, data=data, publish_time=publish_ns,
-                         sequence=seq)
-        self.stats.messages += 1
-        self.stats.json_bytes += len(data)
-        self._file_messages += 1
-        self._pending += len(data) + RECORD_OVERHEAD
-        if self._chunk_t0 is None:
-            self._chunk_t0 = self.clock()
-        if self._pending >= self.config.chunk_bytes:
-            self._close_chunk()
+        if self.failed:
+            if self.clock() < self._retry_at:
+                self.stats.lost += 1
+                return
+            self.failed = ""  # try a new file
+        try:
+            if self._mcap is None:
+                self._open_file()
+            mcap = self._mcap
+            assert mcap is not None
+            channel = self._channel_ids.get(topic)
+            if channel is None:
+                channel = self._register(topic, schema)
+            mcap.add_message(channel_id=channel, log_time=log_ns, data=data, publish_time=publish_ns,
+                             sequence=seq)
+            self.stats.messages += 1
+            self.stats.json_bytes += len(data)
+            self._file_messages += 1
+            self._chunk_messages += 1
+            self._pending += len(data) + RECORD_OVERHEAD
+            if self._chunk_t0 is None:
+                self._chunk_t0 = self.clock()
+            if self._pending >= self.config.chunk_bytes:
+                self._close_chunk()
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """A write failed (a full disk): cut the file back to its last whole chunk so that it stays
+        salvageable, stop writing, count what the open chunk held, retry a new file later."""
+        self.stats.write_errors += 1
+        self.stats.lost += self._chunk_messages
+        self.stats.messages -= self._chunk_messages
+        path, stream = self._path, self._stream
+        self.failed = f"{exc.strerror or exc}" + (f" (writing {path})" if path else "")
+        if stream is not None:
+            with contextlib.suppress(OSError, ValueError):
+                stream.close()  # its buffer cannot be flushed: the raw file is closed regardless
+            with contextlib.suppress(OSError, ValueError):
+                stream.raw.close()  # type: ignore[attr-defined]
+        if path is not None:
+            with contextlib.suppress(OSError):
+                if self._good_bytes:
+                    os.truncate(path, self._good_bytes)  # needs no space: drops a partial chunk
+                else:
+                    path.unlink()  # not even its header made it: nothing to keep
+            self._finished_bytes += self._good_bytes
+            self.stats.file_bytes = self._finished_bytes
+        self._mcap = None
+        self._stream = None
+        self._path = None
+        self._chunk_t0 = None
+        self._chunk_messages = 0
+        self._pending = 0
+        self._good_bytes = 0
+        self._retry_at = self.clock() + RETRY_S
 
     def _register(self, topic: str, schema: str) -> int:
         assert self._mcap is not None
@@ -276,13 +333,14 @@ class RecordingWriter(Transcoder):
             if not path.exists():
                 break
         self._stream = open(path, "wb")  # closed in _finish_file
+        self._path = path
+        self._good_bytes = 0
         self._mcap = Writer(self._stream, chunk_size=NEVER,
                             compression=COMPRESSION[self.config.compression])
         self._mcap.start(profile="", library=LIBRARY)
         meta = {"cell": self.cell, "file_index": str(self._file_index),
                 "started_utc": stamp, **self.metadata}
         self._mcap.add_metadata("hrc.recording", meta)
-        self._path = path
         if self._scene is not None:
             self._scene.reset()  # every file carries the walls from its start
         self._file_t0 = self.clock()
@@ -310,7 +368,9 @@ class RecordingWriter(Transcoder):
         self._stream.flush()
         if self.config.fsync:
             os.fsync(self._stream.fileno())
-        self.stats.file_bytes = self._finished_bytes + self._stream.tell()
+        self._good_bytes = self._stream.tell()
+        self._chunk_messages = 0
+        self.stats.file_bytes = self._finished_bytes + self._good_bytes
 
     def _finish_file(self) -> None:
         if self._mcap is None or self._stream is None:
@@ -324,6 +384,8 @@ class RecordingWriter(Transcoder):
         self._finished_bytes += self._stream.tell()
         self.stats.file_bytes = self._finished_bytes
         self._stream.close()
+        self._good_bytes = 0
+        self._chunk_messages = 0
         self._mcap = None
         self._stream = None
         self._path = None
@@ -337,4 +399,5 @@ def recording_summary(stats: WriterStats) -> dict[str, Any]:
         "messages": stats.messages, "payload_bytes": stats.payload_bytes,
         "file_bytes": stats.file_bytes, "undecodable": stats.undecodable,
         "log_unparsed": stats.log_unparsed, "chunks": stats.chunks, "files": list(stats.files),
+        "write_errors": stats.write_errors, "lost": stats.lost,
     }

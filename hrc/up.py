@@ -395,6 +395,7 @@ def last_error_line(log: Path) -> str:
         lines = log.read_text(errors="replace").splitlines()[-400:]
     except OSError:
         return ""
+    zenoh_line = ""
     for line in reversed(lines):
         text = ANSI.sub("", line).strip()
         if text.startswith("{") and '"level": "error"' in text:
@@ -403,9 +404,9 @@ def last_error_line(log: Path) -> str:
             except ValueError:
                 continue
             return f"{rec.get('event', '')}: {rec.get('detail') or rec.get('error') or ''}"[:400]
-        if " ERROR " in text:
-            return text[text.index(" ERROR ") + 7:][:400]
-    return ""
+        if not zenoh_line and " ERROR " in text:
+            zenoh_line = "Zenoh: " + text[text.index(" ERROR ") + 7:][:200]
+    return zenoh_line
 
 
 def recorder_dir(config: Path | None) -> Path:

@@ -243,3 +243,44 @@ def test_old_stream_ft_jump_while_a_restart_is_pending_is_not_a_new_run() -> Non
     assert (t.lost, t.runs_seen, t.ft_jumps, t.old_stream) == (0, 1, 1, 1)
     assert t.observe(1, 4 * 1300 + 520) is Kind.NEW  # the new request
     assert (t.lost, t.runs_seen) == (0, 2)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from(["ok", "drop", "repeat_ft", "duplicate"]), min_size=10, max_size=400),
+       st.integers(1, 8))
+def test_lost_is_exactly_the_sequence_numbers_never_received(events: list[str], k: int) -> None:
+    """One request; each record arrives, is dropped on the way, arrives with the previous record's
+    ft_sequence (a sensor that repeats a sample) or arrives twice. Before, a repeated ft was counted
+    stale *and* lost, and 3 s of them as thousands lost: lost is the rdt numbers never received."""
+    t = StreamTracker()
+    received: set[int] = set()
+    ft = 0
+    repeats = 0
+    for rdt, ev in enumerate(events, start=1):
+        if ev == "drop":
+            ft += k
+            continue
+        if ev == "repeat_ft" and rdt > 1:
+            kind = t.observe(rdt, ft)  # the previous sample's counter again
+            repeats += kind is Kind.REPEATED
+        else:
+            ft += k
+            t.observe(rdt, ft)
+            if ev == "duplicate":
+                t.observe(rdt, ft)
+        received.add(rdt)
+    highest = max(received) if received else 0
+    assert t.lost == len(set(range(1, highest + 1)) - received)
+    assert t.stale == 0 and t.resyncs == 0 and t.runs_seen == (1 if received else 0)
+    assert t.ft_repeats == repeats and t.numbered == highest
+
+
+def test_three_seconds_of_one_repeated_sample_are_repeats_not_losses() -> None:
+    t = StreamTracker()
+    for r in range(1, 101):
+        t.observe(r, 10 * r)
+    kinds = {t.observe(r, 1000) for r in range(101, 3101)}  # 3 s at 1 kHz: the counter froze
+    for r in range(3101, 3200):
+        t.observe(r, 10 * r)
+    assert kinds == {Kind.REPEATED}
+    assert (t.lost, t.stale, t.resyncs, t.ft_repeats, t.numbered) == (0, 0, 0, 3000, 3199)

@@ -20,6 +20,9 @@ known, ft must be where ``k`` predicts. Inside its run the record goes through :
   own run (a late one still fills a gap there), never published (it is older than what was).
 - A record behind the newest run that matches no run is ``STALE``; ``resync_after`` of them in a
   row mean the sensor restarted its ft counter (power cycle): a new run starts there (``resyncs``).
+- ``REPEATED``: rdt_sequence moves on in the newest run but ft_sequence does not (the sensor sent
+  the same internal sample again, or its sample counter froze). Its rdt_sequence was received, so it
+  is not lost; it is counted (``ft_repeats``), never published (consumers see no new sample and hold).
 
 A record that matches no run and whose ft is ahead of the newest run begins a new run when its rdt
 is not ahead of the newest run's (rdt restarted), or when taking it as a new request starting at 1
@@ -57,6 +60,7 @@ class Kind(enum.IntEnum):
     DUPLICATE = 2
     STALE = 3
     SUPERSEDED = 4
+    REPEATED = 5
 
 
 def sdiff(a: int, b: int) -> int:
@@ -125,6 +129,7 @@ class StreamTracker:
         self.runs_seen = 0
         self.resyncs = 0
         self.ft_jumps = 0
+        self.ft_repeats = 0
         self.unanswered_starts = 0
 
     def restart_requested(self) -> None:
@@ -155,6 +160,12 @@ class StreamTracker:
                 self.superseded += 1
                 return Kind.SUPERSEDED
         dr, df = sdiff(rdt, newest.rdt_high), sdiff(ft, newest.ft_high)
+        if dr > 0 and df <= 0 and sdiff(rdt, newest.seq.highest) > 0:
+            # the newest request's next record(s), but its sample counter did not move: a repeat
+            self._stale_run = 0
+            self.ft_repeats += 1
+            self._count(newest, rdt, ft)  # its rdt_sequence arrived: not lost
+            return Kind.REPEATED
         if df > 0:
             self._stale_run = 0
             # rdt went back (or the newest run would have to skip more than a new request at 1):

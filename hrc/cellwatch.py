@@ -18,6 +18,26 @@ from common.units import NS_PER_S
 from hrc.summary import HEARTBEAT_GAP_S
 
 
+def heartbeat_gap(last: tuple[float, SafetyStatus], st: SafetyStatus, now: float) -> dict | None:
+    """The gap between two heartbeats as hrc up received them, or None if there is none to speak of.
+
+    A gap is the supervisor's own (``stamp_gap_s``) only if it published nothing in between: the
+    beats are consecutive (the same run, seq + 1) with stamps far apart. Beats that were published but
+    never arrived (a skipped seq: the link to hrc up, e.g. a router that died) are ``beats_missed``;
+    a restarted supervisor (a new epoch) is neither.
+    """
+    t_last, prev = last
+    same_run = st.epoch == prev.epoch
+    missed = st.seq - prev.seq - 1 if same_run else 0
+    stamp_gap = (st.stamp_ns - prev.stamp_ns) / NS_PER_S
+    if max(now - t_last, stamp_gap) <= HEARTBEAT_GAP_S:
+        return None
+    own = same_run and missed == 0
+    return {"from_unix": round(t_last, 4), "to_unix": round(now, 4),
+            "stamp_gap_s": round(stamp_gap, 4) if own else 0.0, "beats_missed": max(missed, 0),
+            "supervisor_restarted": not same_run, "first_seq_after": st.seq, "ok_after": st.ok}
+
+
 class CellWatch:
     """hrc up's own read-only view of the cell: liveliness, safety status, wall events."""
 
@@ -30,8 +50,7 @@ class CellWatch:
         self.wall_events: list[dict] = []
         self._last_zones: tuple[int, ...] = ()
         self._was_latched = False
-        self._last_beat: float | None = None
-        self._last_stamp_ns = 0
+        self._last: tuple[float, SafetyStatus] | None = None  # the last beat: arrival (unix s) and itself
         self._gaps: list[dict] = []
         self.t0 = time.monotonic()
         self.subs = [
@@ -53,14 +72,11 @@ class CellWatch:
             return
         with self.lock:
             now = time.time()
-            # a gap by arrival (hrc up's view) and by the supervisor's own stamps (its publishing)
-            stamp_gap = (st.stamp_ns - self._last_stamp_ns) / NS_PER_S if self._last_stamp_ns else 0.0
-            if self._last_beat is not None and max(now - self._last_beat, stamp_gap) > HEARTBEAT_GAP_S:
-                self._gaps.append({"from_unix": round(self._last_beat, 4), "to_unix": round(now, 4),
-                                   "stamp_gap_s": round(stamp_gap, 4),
-                                   "first_seq_after": st.seq, "ok_after": st.ok})
-            self._last_stamp_ns = st.stamp_ns
-            self._last_beat = now
+            if self._last is not None:
+                gap = heartbeat_gap(self._last, st, now)
+                if gap is not None:
+                    self._gaps.append(gap)
+            self._last = (now, st)
             zones = tuple(int(z) for z in st.zones)
             if zones and zones != self._last_zones:
                 for i, z in enumerate(zones):

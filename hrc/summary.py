@@ -20,7 +20,8 @@ is printed only when no rule below fires. Each rule and its threshold:
 | robot_gw holds | more than HOLD_SHARE_MAX (0.1 %) of cycles held; every reason listed | timing, hold |
 | supervisor vetoes | more than HOLD_SHARE_MAX of cycles vetoed; every reason listed | timing, hold |
 | latch | the supervisor latched a stop | hold |
-| heartbeat gap | a gap over HEARTBEAT_GAP_S (100 ms) in the 50 Hz heartbeat (stamps or arrival) | timing |
+| heartbeat gap | the supervisor published nothing for over HEARTBEAT_GAP_S (100 ms) | timing |
+| heartbeat lost | beats it published did not reach hrc up (skipped seq): a link on the way | link |
 | sensor | a sensor silence or stream restart after RSI_ON; lost over SENSOR_LOST_MAX_SHARE | sensor |
 | release drift | after a release the part moved on from rest, or never rested (sim/settle.py) | motion |
 | malformed input | any malformed message or datagram counted after RSI_ON | input |
@@ -264,16 +265,19 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
         add(Problem(kind, f"the supervisor held the robot in {_share(vetoed, cycles)} ({_reasons(vetoes)})"))
     if latches:
         add(Problem("hold", f"the supervisor latched a stop {latches} time(s)"))
-    own = [g["stamp_gap_s"] for g in facts.heartbeat_gaps if g.get("stamp_gap_s", 0.0) > HEARTBEAT_GAP_S]
-    seen = [g["to_unix"] - g["from_unix"] for g in facts.heartbeat_gaps
-            if g.get("stamp_gap_s", 0.0) <= HEARTBEAT_GAP_S]
+    gaps = facts.heartbeat_gaps
+    own = [g["stamp_gap_s"] for g in gaps if g.get("stamp_gap_s", 0.0) > HEARTBEAT_GAP_S]
+    lost = [g for g in gaps if g.get("beats_missed", 0) > 0]
     if own:
-        add(Problem(TIMING, f"{len(own)} gap(s) in the supervisor's heartbeat (by its own stamps) longer "
-                            f"than {1000 * HEARTBEAT_GAP_S:.0f} ms (longest {1000 * max(own):.0f} ms)"))
-    if seen:
-        add(Problem(TIMING, f"{len(seen)} gap(s) longer than {1000 * HEARTBEAT_GAP_S:.0f} ms in the "
-                            "heartbeat as hrc up received it, while the supervisor's stamps were regular "
-                            f"(delivery, or hrc up's own scheduling; longest {1000 * max(seen):.0f} ms)"))
+        add(Problem(TIMING, f"{len(own)} gap(s) in the supervisor's heartbeat (by its own stamps: it "
+                            f"published nothing) longer than {1000 * HEARTBEAT_GAP_S:.0f} ms (longest "
+                            f"{1000 * max(own):.0f} ms)"))
+    if lost:
+        longest = max(g["to_unix"] - g["from_unix"] for g in lost)
+        add(Problem("link", f"{len(lost)} time(s) the supervisor's heartbeat did not reach hrc up although "
+                            f"it was published ({sum(g['beats_missed'] for g in lost)} beats missed, "
+                            f"longest {1000 * longest:.0f} ms): a link on the way failed (the router, "
+                            "hrc up's own link)"))
     rec = _counters(facts.health.get("recorder"))
     if rec.get("file_write_errors"):
         add(Problem("recording", f"the recorder could not write: {rec['file_write_errors']} failed write(s), "

@@ -72,9 +72,15 @@ CASES = [
                           {"from_unix": 5.0, "to_unix": 5.251, "stamp_gap_s": 0.251},
                           {"from_unix": 9.0, "to_unix": 9.2, "stamp_gap_s": 0.2}]),
      ["timing"], "longest 251 ms"),
-    ("heartbeat late at hrc up only",
-     dict(heartbeat_gaps=[{"from_unix": 0.0, "to_unix": 0.4, "stamp_gap_s": 0.02}]),
-     ["timing"], "as hrc up received it"),
+    ("heartbeat late at hrc up only: hrc up's own scheduling, not the cell's",
+     dict(heartbeat_gaps=[{"from_unix": 0.0, "to_unix": 0.4, "stamp_gap_s": 0.02, "beats_missed": 0}]),
+     [], ""),
+    ("published beats that never reached hrc up: a link (a router kill), not the supervisor",
+     dict(heartbeat_gaps=[{"from_unix": 0.0, "to_unix": 1.1, "stamp_gap_s": 0.0, "beats_missed": 54}]),
+     ["link"], "54 beats missed"),
+    ("a restarted supervisor's first beat is no gap of its own",
+     dict(heartbeat_gaps=[{"from_unix": 0.0, "to_unix": 2.0, "stamp_gap_s": 0.0, "beats_missed": 0,
+                           "supervisor_restarted": True}]), [], ""),
     ("two sensor silences (the issue's run)", dict(health=clean_health(sensor_gw={"silences": 2})),
      ["sensor"], "silent 2 time(s)"),
     ("sensor silences before RSI_ON are not the run's",
@@ -161,3 +167,23 @@ def test_the_cycle_checks_start_up_window_is_not_a_timing_problem_but_a_mismatch
                   "cycle_check": 2, "cycle_held": CYCLES})
     s = build_summary(clean_facts(health=mismatch))
     assert s["on_time_ratio"] == 0.0 and "timing" in s["problems_by_kind"], s["problems"]
+
+
+def test_a_heartbeat_gap_is_attributed_to_whoever_missed_the_beats() -> None:
+    from common.messages import SafetyStatus
+    from hrc.cellwatch import heartbeat_gap
+
+    def beat(seq: int, t: float, epoch: int = 7) -> SafetyStatus:
+        return SafetyStatus(seq=seq, stamp_ns=round(t * 1e9), ok=True, latched=False, epoch=epoch)
+
+    assert heartbeat_gap((0.0, beat(1, 0.0)), beat(2, 0.02), 0.02) is None  # 50 Hz: no gap
+    own = heartbeat_gap((0.0, beat(1, 0.0)), beat(2, 0.3), 0.3)  # consecutive, 300 ms apart: its own
+    assert own is not None and own["stamp_gap_s"] == 0.3 and own["beats_missed"] == 0
+    # a router kill: beats published all along (seq 2..55) never reached hrc up
+    lost = heartbeat_gap((0.0, beat(1, 0.0)), beat(56, 1.1), 1.1)
+    assert lost is not None and lost["stamp_gap_s"] == 0.0 and lost["beats_missed"] == 54
+    # hrc up itself descheduled: the beat arrives late but was stamped on time
+    late = heartbeat_gap((0.0, beat(1, 0.0)), beat(2, 0.02), 0.4)
+    assert late is not None and late["stamp_gap_s"] == 0.02 and late["beats_missed"] == 0  # regular stamps
+    restart = heartbeat_gap((0.0, beat(900, 0.0)), beat(1, 2.0, epoch=8), 2.0)
+    assert restart is not None and restart["supervisor_restarted"] and restart["stamp_gap_s"] == 0.0

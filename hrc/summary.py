@@ -11,7 +11,8 @@ is printed only when no rule below fires. Each rule and its threshold:
 | refusal | a service refused its config or arguments (exit 2) | refused |
 | crash, restart | any crash or restart (a kill -9 drill's own: kind drill) | crash, restart, drill |
 | RSI timeout | the robot stopped with an RSI timeout | rsi_timeout |
-| no cycles | the run ended without one RSI cycle | no_cycles |
+| no cycles | the run ended without one RSI cycle (a real robot: counted from RSI_ON) | no_cycles |
+| robot stopped | a real robot's last packet came over ROBOT_SILENT_MAX_S (1 s) before the end | rsi_stopped |
 | on-time ratio | below ON_TIME_MIN (99.9 %, the cell's goal) | timing |
 | fresh ratio | (when measured) below FRESH_MIN (99.9 %) | timing |
 | late replies | the robot saw any reply after its deadline | timing |
@@ -47,6 +48,7 @@ FRESH_MIN = 0.999  # share of cycles that carried a fresh command (when a servic
 HOLD_SHARE_MAX = 0.001  # share of cycles held (by robot_gw or vetoed by the supervisor)
 HEARTBEAT_GAP_S = 0.1  # a safety heartbeat later than this (50 Hz nominal: 5 beats missed) is a gap
 SENSOR_LOST_MAX_SHARE = 0.001  # share of the sensor's records lost on the way
+ROBOT_SILENT_MAX_S = 1.0  # a real robot whose last packet is older than this at the end stopped early
 TIMING = "timing"
 TIMING_VETOES = ("wrench stale", "robot state stale", "command stale",  # vetoes that lateness causes
                  "command does not answer the newest robot state")
@@ -163,8 +165,9 @@ def figures(facts: RunFacts) -> dict:
     sensor = run_counters(facts, "sensor_gw") if "sensor_gw" in facts.health else None
     if kuka:
         cycles, source = int(kuka.get("cycles", 0)), "robot stand-in"
-    else:
-        cycles, source = packets, "robot_gw"
+    else:  # a real robot: robot_gw's packets since RSI_ON (its count since it started holds the ones before)
+        cycles, source = int(run_counters(facts, "robot_gw").get("packets", 0)), "robot_gw"
+    age_ms = c.get("last_packet_age_ms", -1)
     holds = {k: int(c[k]) for k in c if (k in TIMING_HOLDS or k.startswith("rejected_")) and c[k]}
     return {
         "cycles": cycles,
@@ -190,6 +193,7 @@ def figures(facts: RunFacts) -> dict:
         "sensor": None if sensor is None else {k: int(sensor.get(k, 0)) for k in
                                                ("records", "published", "lost", "silences", "restarts")},
         "final_pose_mm_deg": kuka.get("final_pose", []) if kuka else None,
+        "robot_silent_at_end_s": round(age_ms / 1000, 3) if gw is not None and age_ms >= 0 else None,
         **facts.extra,
     }
 
@@ -237,6 +241,10 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
     cycles = fig["cycles"]
     if cycles == 0 and facts.stopped_by is None and not facts.refusals:
         add(Problem("no_cycles", "the robot made no RSI cycle"))
+    silent = fig.get("robot_silent_at_end_s")
+    if not facts.sim and cycles and silent is not None and silent > ROBOT_SILENT_MAX_S:
+        add(Problem("rsi_stopped", f"the robot stopped sending {silent:.1f} s before the run ended (RSI_OFF, "
+                                   "or an RSI timeout or stop on the controller: read its message log)"))
     ratio = fig["on_time_ratio"]
     if ratio is not None and ratio < ON_TIME_MIN:
         add(Problem(TIMING, f"on-time ratio {100 * ratio:.2f} % is below {100 * ON_TIME_MIN:.1f} %: "

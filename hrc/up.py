@@ -330,6 +330,8 @@ def exit_code(cell: Cell, alive: bool, summary: dict) -> int:
     # own cycle count decides
     if cell.plan.sim and summary["rsi_timeouts"] is None:
         return EXIT_FAILED  # the robot stand-in wrote no report: nothing says the run was good
+    if "rsi_stopped" in summary["problems_by_kind"]:
+        return EXIT_FAILED  # a real robot that stopped before the end of the run
     return EXIT_OK if not summary["rsi_timeouts"] and summary["cycles"] > 0 else EXIT_FAILED
 
 

@@ -187,3 +187,20 @@ def test_a_heartbeat_gap_is_attributed_to_whoever_missed_the_beats() -> None:
     assert late is not None and late["stamp_gap_s"] == 0.02 and late["beats_missed"] == 0  # regular stamps
     restart = heartbeat_gap((0.0, beat(900, 0.0)), beat(1, 2.0, epoch=8), 2.0)
     assert restart is not None and restart["supervisor_restarted"] and restart["stamp_gap_s"] == 0.0
+
+
+def test_a_real_robot_is_counted_from_rsi_on_and_a_robot_that_stopped_early_is_a_problem() -> None:
+    """Before, robot_gw's packets since it started counted: a robot that stopped before RSI_ON
+    still looked like a run with cycles, and the run exited 0."""
+    real = dict(sim=False, sim_report={})
+    before = clean_facts(**real, baseline={"robot_gw": health("robot_gw", packets=CYCLES)},
+                         health=clean_health(robot_gw={"last_packet_age_ms": 40_000}))
+    s = build_summary(before)
+    assert s["cycles"] == 0 and "no_cycles" in s["problems_by_kind"], s["problems"]
+    early = clean_facts(**real, baseline={"robot_gw": health("robot_gw", packets=100)},
+                        health=clean_health(robot_gw={"last_packet_age_ms": 3_000}))
+    s = build_summary(early)
+    assert s["cycles"] == CYCLES - 100 and s["robot_silent_at_end_s"] == 3.0
+    assert "rsi_stopped" in s["problems_by_kind"], s["problems"]
+    on_to_the_end = clean_facts(**real, health=clean_health(robot_gw={"last_packet_age_ms": 4}))
+    assert "rsi_stopped" not in build_summary(on_to_the_end)["problems_by_kind"]

@@ -124,6 +124,7 @@ class RobotGateway:
         self.supervisor_present = False
         self.budget_ns = int(cfg.wait_budget * cfg.cycle_s * NS_PER_S)
         self.seq = 0
+        self.last_packet_mono: float | None = None  # when the robot's last packet was read
         # Packet intake (intake.py): source filter, contained parse, fault counters, the IPOC clock.
         self.intake = Intake(cfg.robot_ip, cfg.max_packet_bytes, note=self._note)
         self.ipocs = IpocClock(cfg.ipoc_per_cycle)
@@ -190,6 +191,7 @@ class RobotGateway:
         is the process's wake-up latency, counted in the reply latency but not in the processing time.
         """
         self.t_start = time.time_ns()
+        self.last_packet_mono = time.monotonic()
         self.c["packets"] += 1
         self.cycle_for(self.intake.read(bytes(data), addr[0]), addr, arrival_ns)  # read never raises
 
@@ -201,6 +203,7 @@ class RobotGateway:
         counted as always; one of them is answered (a hold) only when no valid packet is queued.
         """
         self.t_start = time.time_ns()
+        self.last_packet_mono = time.monotonic()
         self.c["packets"] += len(batch)
         read = [(self.intake.read(data, addr[0]), arrival, addr) for data, arrival, addr in batch]
         valid = [r for r in read if not isinstance(r[0], Invalid)]
@@ -337,6 +340,8 @@ class RobotGateway:
         h.counters["clamped_values"] = self.enc.clamped
         h.counters["non_finite_values"] = self.enc.non_finite
         h.counters["supervisor_present"] = int(self.supervisor_present)
+        last = self.last_packet_mono  # -1: no packet yet; else ms since the robot's last packet
+        h.counters["last_packet_age_ms"] = -1 if last is None else round((time.monotonic() - last) * 1000)
         n = min(self.lat_n, self.lat_reply.shape[0])
         ne = min(self.e2e_n, self.lat_e2e.shape[0])
         if n and percentiles:

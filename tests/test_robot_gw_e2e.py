@@ -120,7 +120,8 @@ class FakeSupervisor:
             seq = max(1, 1000 - self.states)  # an older seq every cycle after the first
         else:
             raise ValueError(mode)
-        plan = (self.delta,) * HORIZON if mode == "answer" else ()  # a late answer is still covered
+        # a late answer is still covered (and a late copy is still judged a copy, not stale)
+        plan = (self.delta,) * HORIZON if mode in ("answer", "duplicate", "replay") else ()
         self.cmd_pub.put(encode(ApprovedCommand(seq=seq, stamp_ns=time.time_ns(), ipoc=ipoc,
                                                 delta=self.delta, epoch=EPOCH, command_seq=seq, plan=plan,
                                                 last_ipoc=ipoc + 4 * len(plan))))
@@ -269,10 +270,13 @@ def test_duplicated_or_replayed_commands_move_the_robot_at_most_once(
         sup.close()
     assert_cycle_ran(rc, rep, out, 2.0)
     assert sup.sent > 100
-    assert rep["nonzero_corrections"] <= 1, out  # the first command, once; never its copies
-    assert rep["total_correction"][0] == pytest.approx(rep["nonzero_corrections"] * DELTA_RSI_X_MM)
     h = gateway.health(zenoh_hub, cell)
-    assert h.counters["rejected_duplicate"] > 100
+    assert h.counters["commands_applied"] <= 1, dict(h.counters)  # the first approval; never its copies
+    # ... executed over its own horizon at most (its IPOC and HORIZON more), then braked to rest
+    assert rep["nonzero_corrections"] <= 1 + HORIZON, out
+    assert rep["total_correction"][0] == pytest.approx(rep["nonzero_corrections"] * DELTA_RSI_X_MM)
+    # every copy reached the judgement (a copy that arrives late is still within its horizon)
+    assert h.counters["rejected_duplicate"] > 100, dict(h.counters)
 
 
 @pytest.mark.slow

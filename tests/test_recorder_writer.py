@@ -270,3 +270,38 @@ def test_a_full_disk_keeps_the_file_up_to_its_last_whole_chunk_and_counts_the_re
         kept += salvage(f, dst).messages
         assert_valid_mcap(dst)
     assert kept == r["messages"], r  # what it counted written is what the file holds
+
+
+def test_memory_holds_the_open_chunk_not_an_index_per_chunk_of_the_file(tmp_path: Path) -> None:
+    """Each closed chunk's index goes to an unnamed temporary file until the summary is written: the
+    writer's memory does not grow with the length of the file (it did by about 1 KB a chunk of this
+    traffic, more with more channels, at 5 chunks a second), and the finished file's summary holds
+    every chunk index."""
+    import gc
+    import tracemalloc
+
+    clock = FakeClock()
+    w = make_writer(tmp_path, clock, compression="none")
+    t0 = time.time_ns()
+
+    def chunks(n: int, start: int) -> None:
+        for i in range(start, start + n):
+            for key, msg in messages_of_every_type(KEYS, i, t0 + i):
+                w.write(key, encode(msg), t0 + i)
+            clock.t += 0.25  # past chunk_max_s: every round is its own chunk
+            w.tick()
+
+    chunks(200, 1)  # warm-up: every channel, schema and route exists
+    gc.collect()
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    chunks(3000, 201)
+    gc.collect()
+    grown = sum(s.size_diff for s in tracemalloc.take_snapshot().compare_to(before, "filename"))
+    tracemalloc.stop()
+    assert grown < 300_000, f"{grown} bytes for 3000 chunks"  # kept in memory: 2.8 MB
+    w.close()
+    with open(w.stats.files[0], "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) == 3200 == w.stats.chunks
+    assert sum(1 for _ in assert_valid_mcap(Path(w.stats.files[0]))) == w.stats.messages

@@ -20,7 +20,8 @@ from services.recorder.config import RecorderConfig
 from services.recorder.writer import RecordingWriter, recording_summary
 
 SAMPLE, ALIVE, GONE = 0, 1, 2
-WAKE_S = 0.005  # the writer thread's idle sleep: chunks close within chunk_max_s + this
+WAKE_S = 0.05  # the writer thread drains the queue this often (one wake-up per batch, not per
+# message), and wakes when the open chunk is due to close, so a kill -9 still loses at most chunk_max_s
 TICK_EVERY = 256  # while draining a backlog, check the chunk age every this many messages
 FAILURE_LOG_S = 10.0  # while the disk refuses writes, say so in the log this often (not per record)
 
@@ -124,8 +125,8 @@ class WriterThread(threading.Thread):
             self._tick()
             if self.stopping.is_set() and not q:
                 break
-            if n == 0:
-                time.sleep(WAKE_S)
+            due = w.seconds_to_chunk_close()  # the open chunk closes on time, not a wake-up late
+            self.stopping.wait(WAKE_S if due is None else min(WAKE_S, due))  # meanwhile: one batch
 
     def _tick(self) -> None:
         try:

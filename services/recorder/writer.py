@@ -23,6 +23,8 @@ import base64
 import contextlib
 import json
 import os
+import struct
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,6 +33,8 @@ from pathlib import Path
 from typing import IO, Any
 
 import msgspec
+from mcap.data_stream import RecordBuilder
+from mcap.records import ChunkIndex
 from mcap.writer import CompressionType, Writer
 
 from common.messages import TYPE_BY_TOPIC, Health, decode_any, decoder
@@ -187,6 +191,61 @@ class Transcoder:
     def _add(self, topic: str, schema: str, data: bytes, log_ns: int, publish_ns: int, seq: int) -> None:
         raise NotImplementedError
 
+class SpilledChunkIndexes:
+    """Stands in for the mcap Writer's list of ChunkIndex records (its summary-to-be): each is
+    serialised into an unnamed temporary file when its chunk closes and read back only when the
+    file is finished, so that memory holds the open chunk, not one index per chunk of the file
+    (about 1-2 KB each at 5 chunks a second, freed only at rotation)."""
+
+    _LEN = struct.Struct("<I")
+
+    def __init__(self, directory: Path) -> None:
+        self._f = tempfile.TemporaryFile(dir=directory, prefix=".chunk-index-")  # gone when closed
+        self._n = 0
+
+    def append(self, index: ChunkIndex) -> None:
+        """Keep one ChunkIndex (the mcap writer calls this as a chunk closes)."""
+        b = RecordBuilder()
+        index.write(b)
+        data = b.end()
+        self._f.write(self._LEN.pack(len(data)))
+        self._f.write(data)
+        self._n += 1
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __iter__(self) -> Any:
+        """The records back, in order, as objects whose ``write`` puts the same bytes (what the
+        mcap writer does with each at finish)."""
+        self._f.flush()
+        self._f.seek(0)
+        for _ in range(self._n):
+            (n,) = self._LEN.unpack(self._f.read(self._LEN.size))
+            yield _RecordBytes(self._f.read(n))
+        self._f.seek(0, os.SEEK_END)
+
+    def close(self) -> None:
+        """Drop the temporary file."""
+        with contextlib.suppress(OSError):
+            self._f.close()
+
+
+class _RecordBytes:
+    """One serialised record; ``write`` appends it to a RecordBuilder as it is."""
+
+    __slots__ = ("data",)
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+
+    def write(self, stream: RecordBuilder) -> None:
+        stream.write(self.data)
+
+
+_CHUNK_INDEXES = "_Writer__chunk_indices"  # the mcap Writer's list of ChunkIndex (mcap 1.x)
+
+
 class RecordingWriter(Transcoder):
     """Writes one cell's traffic into a sequence of MCAP files (rotated by size and by age)."""
 
@@ -214,6 +273,7 @@ class RecordingWriter(Transcoder):
         self._pending = 0  # uncompressed bytes in the open chunk
         self._chunk_t0: float | None = None  # clock() of the open chunk's first message
         self._chunk_messages = 0  # records in the open chunk
+        self._spill: SpilledChunkIndexes | None = None  # the open file's chunk indexes, on disk
         self._good_bytes = 0  # the current file's size up to its last whole chunk
         self._retry_at = 0.0
         self.failed = ""  # why the last write failed, while the writer cannot write ('' : it can)
@@ -245,6 +305,13 @@ class RecordingWriter(Transcoder):
             except OSError as exc:
                 self._fail(exc)
             self.closed = True
+
+    def seconds_to_chunk_close(self) -> float | None:
+        """How long until the open chunk is due to close (chunk_max_s after its first message);
+        None when no chunk is open. The writer thread sleeps no longer than this."""
+        if self._chunk_t0 is None:
+            return None
+        return max(0.0, self._chunk_t0 + self.config.chunk_max_s - self.clock())
 
     @property
     def current_path(self) -> Path | None:
@@ -302,6 +369,7 @@ class RecordingWriter(Transcoder):
                     path.unlink()  # not even its header made it: nothing to keep
             self._finished_bytes += self._good_bytes
             self.stats.file_bytes = self._finished_bytes
+        self._drop_spill()
         self._mcap = None
         self._stream = None
         self._path = None
@@ -310,6 +378,11 @@ class RecordingWriter(Transcoder):
         self._pending = 0
         self._good_bytes = 0
         self._retry_at = self.clock() + RETRY_S
+
+    def _drop_spill(self) -> None:
+        if self._spill is not None:
+            self._spill.close()
+            self._spill = None
 
     def _register(self, topic: str, schema: str) -> int:
         assert self._mcap is not None
@@ -337,6 +410,10 @@ class RecordingWriter(Transcoder):
         self._good_bytes = 0
         self._mcap = Writer(self._stream, chunk_size=NEVER,
                             compression=COMPRESSION[self.config.compression])
+        self._spill = None
+        if isinstance(getattr(self._mcap, _CHUNK_INDEXES, None), list):  # else: kept in memory, as mcap does
+            self._spill = SpilledChunkIndexes(out)
+            setattr(self._mcap, _CHUNK_INDEXES, self._spill)
         self._mcap.start(profile="", library=LIBRARY)
         meta = {"cell": self.cell, "file_index": str(self._file_index),
                 "started_utc": stamp, **self.metadata}
@@ -384,6 +461,7 @@ class RecordingWriter(Transcoder):
         self._finished_bytes += self._stream.tell()
         self.stats.file_bytes = self._finished_bytes
         self._stream.close()
+        self._drop_spill()
         self._good_bytes = 0
         self._chunk_messages = 0
         self._mcap = None

@@ -154,7 +154,7 @@ class SimCell:
         self.cycles = CsvTrace(trace_path, TRACE_COLUMNS)  # unix time, IPOC, correction (mm, deg), RSol
         self._rsol = tuple(self.kuka.rsol)
         self._pose = self.kuka.pose_si()
-        self._physics: tuple[tuple[float, ...], np.ndarray, tuple[float, ...]] | None = None
+        self._physics: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
         self._mount = physics.kuka_matrix(mount_abc)
         ati.wrench_at = self.sensor_wrench
 
@@ -164,29 +164,29 @@ class SimCell:
             return [self.arm.last, 0.0, 0.0, 0.0, 0.0, 0.0]
         return profiles.wrench(self.profile, t_rel) if t_rel >= 0 else [0.0] * 6
 
-    def _pose_physics(self) -> tuple[np.ndarray, tuple[float, ...]]:
-        """Base-to-sensor matrix and the load's reading at the current pose, recomputed only when
-        the pose changed (the sensor asks at 1 kHz, the pose changes at 250 Hz)."""
+    def _pose_physics(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """Base-to-sensor rotation (9 floats, row-major) and the load's reading at the current pose,
+        recomputed only when the pose changed (the sensor asks at 1 kHz, the pose changes at 250 Hz)."""
         pose = self._pose
         cached = self._physics
         if cached is not None and cached[0] is pose:
             return cached[1], cached[2]
         r_base_sensor = physics.kuka_matrix(pose[3:6]) @ self._mount
         f_load, t_load = physics.load_wrench(r_base_sensor, self.payload)
-        to_sensor = r_base_sensor.T
+        to_sensor = tuple(float(v) for v in r_base_sensor.T.ravel())
         load = tuple(float(v) for v in (*f_load, *t_load))
         self._physics = (pose, to_sensor, load)
         return to_sensor, load
 
     def sensor_wrench(self, t: float) -> tuple[float, ...]:
-        """What the sensor reads now: the load's weight at the current pose plus the push."""
-        to_sensor, load = self._pose_physics()
+        """What the sensor reads now: the load's weight at the current pose plus the push (plain
+        floats: at 1 kHz a numpy product per sample was most of the stand-ins' CPU)."""
+        (r00, r01, r02, r10, r11, r12, r20, r21, r22), load = self._pose_physics()
         t_rel = (time.monotonic() - self.t0) if self.t0 is not None else -1.0
-        w = np.asarray(self.human_wrench(t_rel), dtype=float)
-        f_h = to_sensor @ w[0:3]
-        t_h = to_sensor @ w[3:6]
-        return (load[0] + f_h[0], load[1] + f_h[1], load[2] + f_h[2],
-                load[3] + t_h[0], load[4] + t_h[1], load[5] + t_h[2])
+        fx, fy, fz, tx, ty, tz = self.human_wrench(t_rel)
+        return (load[0] + r00 * fx + r01 * fy + r02 * fz, load[1] + r10 * fx + r11 * fy + r12 * fz,
+                load[2] + r20 * fx + r21 * fy + r22 * fz, load[3] + r00 * tx + r01 * ty + r02 * tz,
+                load[4] + r10 * tx + r11 * ty + r12 * tz, load[5] + r20 * tx + r21 * ty + r22 * tz)
 
     def _on_cycle(self, k: KukaStandIn) -> None:
         self._pose = k.pose_si()

@@ -11,6 +11,8 @@ The force is right-continuous: at the instant of a sudden change it already has 
 
 from __future__ import annotations
 
+import bisect
+import functools
 import math
 from collections.abc import Sequence
 from typing import Annotated
@@ -62,14 +64,14 @@ def _segments(profile: Profile) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
     t0s, t1s, f0s, f1s = [], [], [], []
     t, f = 0.0, 0.0
     for s in profile.steps:
-        if s.ramp > 0:
+        if t + s.ramp > t:  # a ramp too short to move t in floating point is no piece
             t0s.append(t)
             t1s.append(t + s.ramp)
             f0s.append(f)
             f1s.append(s.force)
             t += s.ramp
         f = s.force
-        if s.hold > 0:
+        if t + s.hold > t:
             t0s.append(t)
             t1s.append(t + s.hold)
             f0s.append(f)
@@ -136,11 +138,31 @@ def sample(profile: Profile, ts: float, t_end: float | None = None) -> tuple[np.
     return t, np.asarray(force(profile, t), dtype=float)
 
 
+@functools.lru_cache(maxsize=64)
+def _pieces(profile: Profile) -> tuple[list[float], list[float], list[float], list[float], float]:
+    """_segments as plain lists, once per profile, and the force after the end."""
+    t0s, t1s, f0s, f1s = (a.tolist() for a in _segments(profile))
+    return t0s, t1s, f0s, f1s, profile.steps[-1].force if profile.steps else 0.0
+
+
+def force_at(profile: Profile, t: float) -> float:
+    """force() for one time, in plain floats (the sensor stand-in asks at 1 kHz; numpy's per-call
+    cost was most of its CPU); the same value."""
+    if t < 0:
+        return 0.0
+    t0s, t1s, f0s, f1s, last = _pieces(profile)
+    if not t0s or t >= t1s[-1]:
+        return last
+    i = max(0, bisect.bisect_right(t0s, t) - 1)
+    frac = min(1.0, max(0.0, (t - t0s[i]) / (t1s[i] - t0s[i])))
+    return f0s[i] + frac * (f1s[i] - f0s[i])
+
+
 def wrench(profile: AnyProfile, t: float) -> list[float]:
     """The scripted force at ``t`` as a six-component wrench (the profile's axes set, the rest zero)."""
     w = [0.0] * AXES
     for part in profile.parts if isinstance(profile, MultiProfile) else (profile,):
-        w[part.axis] = float(force(part, t))
+        w[part.axis] = force_at(part, t)
     return w
 
 

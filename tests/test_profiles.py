@@ -81,3 +81,11 @@ def test_bad_profiles_are_refused() -> None:
         profiles.fig8(reverse_ramp=3.0, reverse_duration=2.0)
     with pytest.raises(ValueError, match="ts"):
         profiles.sample(profiles.fig8(), 0.0)
+
+
+@given(st.lists(st.tuples(st.floats(-50, 50), st.floats(0, 2), st.floats(0, 3)), min_size=1, max_size=6),
+       st.floats(-1.0, 30.0))
+def test_the_scalar_force_is_the_vector_one(steps: list[tuple[float, float, float]], t: float) -> None:
+    """force_at (plain floats, what the sensor stand-in calls at 1 kHz) equals force (numpy)."""
+    prof = profiles.sequence(*[profiles.push(f, ramp=r, hold=h) for f, r, h in steps])
+    assert profiles.force_at(prof, t) == pytest.approx(float(profiles.force(prof, t)), abs=1e-9)

@@ -57,7 +57,7 @@ from bench.relay import pct
 from common import bus
 from common.messages import ApprovedCommand, Keys, Wrench, decoder
 from common.procs import child_env, free_port
-from common.units import NS_PER_MS, NS_PER_S
+from core.units import NS_PER_MS, NS_PER_S
 from hrc import zenohcfg
 from services.recorder import iter_messages
 

@@ -14,7 +14,7 @@ import statistics
 import sys
 import time
 
-from common.units import US_PER_S
+from core.units import US_PER_S
 from hrc.experiments import calibrate, paper, robustness
 from sim import profiles
 

@@ -25,7 +25,7 @@ import zenoh
 
 from common.bus import declare_history_publisher, inline, percentiles
 from common.procs import free_port
-from common.units import NS_PER_US
+from core.units import NS_PER_US
 
 PAYLOAD_BYTES = 120  # about a RobotState's MessagePack size
 STAMP = struct.Struct("<q")

@@ -38,7 +38,7 @@ from common import procs
 from common.bus import percentiles, query_one, zenoh_config
 from common.messages import Health, Keys, Wrench, decode
 from common.procs import child_env, free_port, udp_drops_towards
-from common.units import MS_PER_NS, NS_PER_S
+from core.units import MS_PER_NS, NS_PER_S
 
 STALL_FIRST_S = 4.0  # s after the first stream request: the gateway is warm
 STALL_EVERY_S = 2.5  # s between stalls: the second after each is measured

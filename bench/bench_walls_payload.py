@@ -17,9 +17,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from common.units import NS_PER_US
 from core.frames import abc_to_matrix, apply_increment
 from core.payload import PayloadParams, external_wrench, identify, wrench_of_payload
+from core.units import NS_PER_US
 from core.walls import WallAxis, WallParams, orientation_coordinates, wall_steps
 
 BATCH = 100

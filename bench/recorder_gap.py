@@ -23,7 +23,7 @@ from pathlib import Path
 
 from common.messages import DEFAULT_CELL, TYPE_BY_TOPIC
 from common.procs import child_env, source_root
-from common.units import NS_PER_S
+from core.units import NS_PER_S
 from services.recorder import iter_messages
 
 GOAL_S = 0.25

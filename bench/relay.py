@@ -49,7 +49,7 @@ from common.messages import (
     encode,
 )
 from common.procs import child_env, free_port
-from common.units import NS_PER_MS, NS_PER_S
+from core.units import NS_PER_MS, NS_PER_S
 
 CELL_CYCLE = Cycle()  # the cell spec's default cycle (deploy/config/cell.yaml leaves it so)
 IPOC_PER_CYCLE_MS = CELL_CYCLE.ipoc_per_cycle

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from common.procs import child_env, source_root
-from common.units import MIB, S_PER_H
 from core.params import MODEL_NAMES
+from core.units import MIB, S_PER_H
 
 KIB = 1024
 GOAL_MB_PER_H = 1.0

@@ -16,8 +16,8 @@ from typing import Annotated, Any, ClassVar, TypeVar
 import msgspec
 
 from common.config import ConfigError, SensorMount, from_mapping, load, read_mapping
-from common.limits import A_MAX_MPS2, HORIZON_CYCLES, ROT_A_MAX_RADPS2
 from common.messages import DEFAULT_CELL
+from core.limits import A_MAX_MPS2, HORIZON_CYCLES, ROT_A_MAX_RADPS2
 from core.payload import PayloadParams
 from core.walls import WallParams
 
@@ -56,7 +56,7 @@ class Limits(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=Tr
     rot_speed: Annotated[float, _doc("Rotation speed cap about any axis, rad/s.", gt=0, le=3.0)] = 0.5
     a_max: Annotated[float, _doc(
         "Largest change of the commanded TCP velocity, m/s^2: no step differs from the previous "
-        "by more than a_max * cycle_s^2, and braking follows that ramp (common.limits).",
+        "by more than a_max * cycle_s^2, and braking follows that ramp (core.limits).",
         gt=0, le=5.0)] = A_MAX_MPS2
     rot_a_max: Annotated[float, _doc("The same for the rotation rate, rad/s^2.", gt=0, le=10.0)] = \
         ROT_A_MAX_RADPS2

@@ -23,7 +23,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from common.units import NS_PER_MS
+from core.units import NS_PER_MS
 
 PENDING, MATCH, MISMATCH = "pending", "match", "mismatch"
 

@@ -11,39 +11,13 @@ base frame's axes), the order of the paper's axes j = 1..6.
 
 from __future__ import annotations
 
-import enum
 import secrets
 from typing import Annotated
 
 import msgspec
 
-from common.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
-
-AXES: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
-"""Axis names, in the order every six-vector uses."""
-
-Vec3 = tuple[float, float, float]
-Vec6 = tuple[float, float, float, float, float, float]
-
-ZERO6: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-ONE6: Vec6 = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
-
-
-class Intention(enum.IntEnum):
-    """Operating intention of one axis (paper section 2.1)."""
-
-    QUIESCENCE = 0
-    ACCELERATION = 1
-    DECELERATION = 2
-    STOPPING = 3
-
-
-class Zone(enum.IntEnum):
-    """Where one axis stands with respect to the virtual walls (paper section 3)."""
-
-    INSIDE = 0  # inside the inner wall: steps pass unchanged (eq. 11)
-    BETWEEN = 1  # between inner and outer wall: steps toward the wall attenuated (eq. 12)
-    BEYOND = 2  # beyond the outer wall: no step toward the wall
+from core.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
+from core.vectors import ONE6, ZERO6, Intention, Vec3, Vec6, Zone
 
 
 class ForceSample(msgspec.Struct, frozen=True, array_like=True):

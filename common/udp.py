@@ -12,7 +12,7 @@ import socket
 import struct
 import time
 
-from common.units import NS_PER_S
+from core.units import NS_PER_S
 
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
 """Linux: ask the kernel for each datagram's arrival time (struct timespec, CLOCK_REALTIME)."""

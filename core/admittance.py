@@ -16,11 +16,11 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from common.messages import Intention
 from core.deadband import deadband
 from core.guard import OscillationWatch
 from core.params import MODEL_NAMES, AxisParams, ModelParams
 from core.tank import dissipated, pay_mass_change
+from core.vectors import Intention
 
 N_AXES = 6
 MODELS: tuple[str, ...] = MODEL_NAMES

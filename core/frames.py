@@ -29,7 +29,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from common.messages import Vec3
+from core.vectors import Vec3
 
 Mat9 = tuple[float, float, float, float, float, float, float, float, float]
 """A 3x3 matrix as nine floats, row-major."""

@@ -1,7 +1,7 @@
 """An approval's horizon: where a plan of steps and the braking ramp after it can take the robot.
 
 An approval says: execute ``step`` for ``hold`` cycles (this IPOC and the next ``hold - 1``), then
-brake (common.limits.brake3: each step shortened by ``lim`` until rest). All those steps point the
+brake (core.limits.brake3: each step shortened by ``lim`` until rest). All those steps point the
 same way, so along every position axis the path is monotone and its end is the furthest point:
 the plan stays within the outer walls if its end does. Orientation coordinates are checked at the
 end of the same rotation (the steps share one axis, so their rotations add exactly). ``margin``
@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import math
 
-from common.limits import braking_length, norm3
-from common.messages import Vec3, Vec6
 from core.frames import exp9, log9, mul9
+from core.limits import braking_length, norm3
+from core.vectors import Vec3, Vec6
 from core.walls import WallAxis, WallParams
 
 

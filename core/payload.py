@@ -28,7 +28,7 @@ from typing import Annotated
 import msgspec
 import numpy as np
 
-from common.messages import Vec3
+from core.vectors import Vec3
 
 STANDARD_GRAVITY = 9.80665
 """m/s^2, standard acceleration of gravity (the default is (0, 0, -STANDARD_GRAVITY), base z up)."""

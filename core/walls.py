@@ -37,9 +37,9 @@ from typing import Annotated
 
 import msgspec
 
-from common.messages import Vec3, Vec6, Zone
-from common.units import RAD_PER_DEG
 from core.frames import abc9, exp9, log9, mul9, mul9_t
+from core.units import RAD_PER_DEG
+from core.vectors import Vec3, Vec6, Zone
 
 MAX_ORIENTATION_OUTER = math.pi / 2
 """rad: limit on every orientation outer wall, so the whole box keeps |phi| < pi (log is unique)."""

@@ -14,7 +14,7 @@ import zenoh
 
 from common.bus import undeclare
 from common.messages import Keys, SafetyStatus, Zone, decode
-from common.units import NS_PER_S
+from core.units import NS_PER_S
 from hrc.summary import HEARTBEAT_GAP_S
 
 

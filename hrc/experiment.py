@@ -15,9 +15,9 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from common.units import MM_PER_M
 from core.admittance import MODELS
 from core.params import paper_preset
+from core.units import MM_PER_M
 from hrc.experiments import calibrate, io, paper, plots, readings, robustness
 from sim import profiles
 from sim.operator import OperatorParams

@@ -14,7 +14,8 @@ import json
 import sys
 from typing import Any
 
-from common.messages import AXES, DEFAULT_CELL, Keys
+from common.messages import DEFAULT_CELL, Keys
+from core.vectors import AXES
 
 COLOURS = ("#e6194b", "#3cb44b", "#4363d8", "#f58231", "#911eb4", "#42d4f4")
 

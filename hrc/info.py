@@ -20,7 +20,7 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 
-from common.units import NS_PER_S
+from core.units import NS_PER_S
 from services.recorder.salvage import NotMcapError, ScanResult, scan
 
 SALVAGED_SUFFIX = ".salvaged.mcap"

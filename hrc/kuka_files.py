@@ -30,7 +30,7 @@ from common import runner
 from common.cell import CELL_FILE, CellSpec, cell_path, load_cell, load_service
 from common.config import ConfigError, read_mapping
 from common.runner import EXIT_OK, Refusal
-from common.units import DEG_PER_RAD, MM_PER_M
+from core.units import DEG_PER_RAD, MM_PER_M
 from services.robot_gw.config import RobotGwConfig
 from services.robot_gw.rsi import CART_KEYS
 

@@ -32,7 +32,6 @@ import zenoh
 
 from common.bus import percentiles, query_health, undeclare, zenoh_config
 from common.messages import (
-    AXES,
     DEFAULT_CELL,
     SERVICES,
     ApprovedCommand,
@@ -44,7 +43,8 @@ from common.messages import (
     Zone,
     decode_any,
 )
-from common.units import MS_PER_S, NS_PER_MS
+from core.units import MS_PER_S, NS_PER_MS
+from core.vectors import AXES
 
 RATE_WINDOW_S = 2.0
 HEALTH_TIMEOUT_S = 3.0  # --once: how long the health query waits for all five (it ends when all answered)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from common.cyclecheck import confirmation_cycles
-from common.units import MM_PER_M
+from core.units import MM_PER_M
 
 MOVING_MM = 1e-6  # a correction longer than this (mm per cycle) is motion
 PULLBACK_MM = 1.0  # the pull has worked once the robot is this far off the wall

@@ -20,8 +20,8 @@ from common.cell import CELL_FILE, CellSpec, load_cell
 from common.config import ConfigError
 from common.messages import SERVICES
 from common.procs import free_port, python_argv
-from common.units import MM_PER_M
 from core.params import ModelSettings
+from core.units import MM_PER_M
 from sim import cell as simcell
 from sim import profiles
 

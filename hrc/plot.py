@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from common.messages import AXES, Intention
-from common.units import NS_PER_S
+from common.messages import Intention
+from core.units import NS_PER_S
+from core.vectors import AXES
 
 ROTATIONAL = 3  # axes from index 3 on are rotations
 

@@ -22,7 +22,7 @@ import zenoh
 
 from common.bus import query_one
 from common.messages import Health, Keys, RobotState, decode
-from common.units import MM_PER_M
+from core.units import MM_PER_M
 from sim import profiles
 
 REDRAW_S = 0.5

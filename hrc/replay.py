@@ -41,7 +41,7 @@ from common.messages import (
     Wrench,
     encode,
 )
-from common.units import NS_PER_S
+from core.units import NS_PER_S
 from services.recorder import iter_messages
 
 DEFAULT_CELL = "replay"

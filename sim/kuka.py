@@ -36,7 +36,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-from common.units import DEG_PER_RAD, MM_PER_M, MS_PER_NS, NS_PER_S
+from core.units import DEG_PER_RAD, MM_PER_M, MS_PER_NS, NS_PER_S
 from sim import rsi_config
 from sim.spool import LatencyHistogram
 

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from common.units import MM_PER_M
+from core.units import MM_PER_M
 from sim import profiles
 from sim.physics import kuka_matrices, relative_angles
 

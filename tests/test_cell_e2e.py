@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.limits import A_MAX_MPS2
+from core.limits import A_MAX_MPS2
 from services.recorder.salvage import iter_messages
 from sim.cell import read_trace
 from tests.procs import run

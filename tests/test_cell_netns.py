@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.limits import A_MAX_MPS2
 from common.procs import free_port
+from core.limits import A_MAX_MPS2
 from sim.cell import read_trace
 from tests.procs import run
 

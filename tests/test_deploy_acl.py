@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from common.procs import free_port
-from common.units import MM_PER_M
+from core.units import MM_PER_M
 from sim.cell import read_trace
 from tests import rogue
 from tests.procs import REPO, env, start, stop

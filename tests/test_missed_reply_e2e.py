@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.limits import A_MAX_MPS2
+from core.limits import A_MAX_MPS2
 from hrc.motion_metrics import commanded_accel
 from sim.cell import read_trace
 from tests.test_cell_e2e import ACCEL_TOLERANCE, hrc_up

@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from common.messages import AXES, SERVICES, Intention
+from common.messages import SERVICES, Intention
 from common.procs import free_port
+from core.vectors import AXES
 from hrc import monitor as hrc_monitor
 from tests.procs import run, start, stop
 

@@ -13,8 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.cell import CellSpec
-from common.limits import A_MAX_MPS2
 from common.messages import ZERO6, ApprovedCommand, MotionCommand, RobotState, Wrench
+from core.limits import A_MAX_MPS2
 from core.payload import PayloadParams
 from core.walls import WallAxis, WallParams
 from services.robot_gw.gate import Gate
@@ -96,7 +96,7 @@ def test_no_sequence_of_inputs_makes_a_step_change_over_a_max_or_passes_the_oute
 
 @given(step=st.floats(0.0, 0.002), lim=st.floats(1e-6, 1e-4))
 def test_braking_length_is_the_sum_of_the_braking_steps(step: float, lim: float) -> None:
-    from common.limits import brake3, braking_length
+    from core.limits import brake3, braking_length
 
     s, total = (step, 0.0, 0.0), 0.0
     for _ in range(5000):

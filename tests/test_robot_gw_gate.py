@@ -12,9 +12,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from common.config import ConfigError, from_mapping
-from common.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
 from common.messages import ApprovedCommand
-from common.units import DEG_PER_RAD, MM_PER_M
+from core.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
+from core.units import DEG_PER_RAD, MM_PER_M
 from services.robot_gw.config import RobotGwConfig
 from services.robot_gw.gate import (
     APPLIED,

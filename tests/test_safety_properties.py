@@ -25,8 +25,8 @@ from hypothesis import strategies as st
 
 from common.cell import CellSpec
 from common.messages import ApprovedCommand, ForceSample, MotionCommand, RobotState, Wrench
-from common.units import DEG_PER_RAD, MM_PER_M
 from core.payload import PayloadParams
+from core.units import DEG_PER_RAD, MM_PER_M
 from core.walls import WallAxis, WallParams
 from services.robot_gw.gate import Gate, SupervisorView
 from services.safety_walls.config import SafetyConfig

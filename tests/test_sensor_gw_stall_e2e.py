@@ -18,7 +18,7 @@ import pytest
 import zenoh
 
 from common.procs import udp_drops_towards
-from common.units import NS_PER_S
+from core.units import NS_PER_S
 from sim.ati import AtiStandIn, FaultPlan, constant
 from tests import procs
 from tests.test_sensor_gw_e2e import Collector, health, wait_for

@@ -1,6 +1,6 @@
 """The tools' boundaries (issue 9): bench/ is a package that reaches the services only through their
 public entry points, never imports tests/, and edits no import path; ports, child environments and
-unit factors are written once (common.procs, common.units)."""
+unit factors are written once (common.procs, core.units)."""
 
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ def test_the_helpers_and_unit_factors_are_written_once() -> None:
     found = []
     for pkg in PACKAGES:
         for path in (REPO / pkg).rglob("*.py"):
-            if path.name in ("procs.py", "units.py") and path.parent.name == "common":
+            if (path.name, path.parent.name) in (("procs.py", "common"), ("units.py", "core")):
                 continue
             for line in path.read_text().splitlines():
                 if any(re.match(rf"\s*{re.escape(t)}", line) for t in TWINS):
@@ -73,3 +73,25 @@ def test_the_model_names_come_from_core_params() -> None:
     spelled = [str(p.relative_to(REPO)) for pkg in ("common", "sim", "services", "hrc", "bench")
                for p in (REPO / pkg).rglob("*.py") if literal.search(p.read_text())]
     assert not spelled, f"model names spelled out again (use core.params.MODEL_NAMES): {spelled}"
+
+
+BELOW: dict[str, set[str]] = {
+    "core": set(),  # the ground: the laws, the ramps, frames, payload, units and the vectors
+    "common": {"core"},  # messages, config, the cell spec, the runner, the bus: built on core
+    "sim": {"core", "common"},  # the stand-ins never borrow the services they check
+    "services": {"core", "common"},
+}
+"""Which of the project's own packages each layer may import (standard library and third-party
+packages aside): the layers of docs/ARCHITECTURE.md, checked file by file."""
+OURS = ("core", "common", "sim", "services", "hrc", "bench", "tests")
+
+
+@pytest.mark.parametrize("layer", sorted(BELOW))
+def test_each_layer_imports_only_the_layers_below_it(layer: str) -> None:
+    wrong = []
+    for path in sorted((REPO / layer).rglob("*.py")):
+        for name in imports(path):
+            top = name.split(".")[0]
+            if top in OURS and top != layer and top not in BELOW[layer]:
+                wrong.append(f"{path.relative_to(REPO)} imports {name}")
+    assert not wrong, "\n".join(wrong)

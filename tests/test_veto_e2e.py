@@ -33,7 +33,7 @@ TS = 0.004
 X0_MM = 1000.0
 INNER_MM, MARGIN_MM = 300.0, 50.0  # inner wall at +-300 mm around the start, outer 50 mm further
 CAP_MM = 0.25 * TS * 1000.0  # 250 mm/s: 1 mm per cycle
-RAMP_MM = 2.0 * TS * TS * 1000.0  # a_max * ts^2 (common.limits): the braking ramp, mm per cycle
+RAMP_MM = 2.0 * TS * TS * 1000.0  # a_max * ts^2 (core.limits): the braking ramp, mm per cycle
 START = (X0_MM, 0.0, 1000.0, 0.0, 0.0, 180.0)
 
 

@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 
 from common.config import ConfigError, from_mapping
 from common.messages import Zone
-from common.units import RAD_PER_DEG
 from core.frames import apply_increment, exp9, log9, mul9
+from core.units import RAD_PER_DEG
 from core.walls import (
     WallAxis,
     WallParams,

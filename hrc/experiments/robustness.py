@@ -14,9 +14,9 @@ from collections.abc import Callable, Sequence
 import msgspec
 import numpy as np
 
-from common.units import MM_PER_M
 from core.admittance import MODELS
 from core.params import ModelParams, paper_preset, unstable_preset
+from core.units import MM_PER_M
 from hrc.experiments import metrics
 from hrc.experiments.loop import Trace, closed_loop
 from sim.operator import OperatorParams, drag_duration, drag_goal

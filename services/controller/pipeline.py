@@ -23,11 +23,11 @@ import math
 from collections import deque
 
 from common.messages import RobotState, Vec6, Wrench
-from common.units import NS_PER_S
 from core.admittance import AdmittanceModel, StepOut, make_model
 from core.frames import abc_to_matrix
 from core.payload import external_wrench, wrench_of_payload
 from core.sensorcheck import ForceLimits, Liveness, first_over_limit
+from core.units import NS_PER_S
 from services.controller.config import ControllerConfig
 
 NO_FORCE: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

@@ -16,7 +16,7 @@ from common.bus import HealthState, LatestBox, decode_or_count, percentiles
 from common.cyclecheck import CycleGuard, report_to
 from common.messages import MotionCommand, RobotState, Vec6, Wrench, decoder, encode, new_epoch
 from common.runner import Service
-from common.units import MS_PER_NS
+from core.units import MS_PER_NS
 from services.controller.config import ControllerConfig
 from services.controller.pipeline import ControllerCore, as_vec6
 

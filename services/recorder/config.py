@@ -10,7 +10,7 @@ from typing import Annotated, Literal
 
 import msgspec
 
-from common.units import MIB
+from core.units import MIB
 
 Compression = Literal["zstd", "lz4", "none"]
 

@@ -23,9 +23,9 @@ import numpy as np
 
 from common.config import ConfigError, load
 from common.messages import MotionCommand, RobotState, SafetyStatus, Vec3, Wrench, Zone
-from common.units import NS_PER_S
 from core.frames import abc_to_matrix
 from core.payload import PayloadParams, external_wrench
+from core.units import NS_PER_S
 from core.walls import WallParams
 
 WORLD, BASE, FLANGE, TOOL = "world", "base", "flange", "tool"

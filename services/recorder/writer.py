@@ -38,7 +38,7 @@ from mcap.records import ChunkIndex
 from mcap.writer import CompressionType, Writer
 
 from common.messages import TYPE_BY_TOPIC, Health, decode_any, decoder
-from common.units import NS_PER_S
+from core.units import NS_PER_S
 from services.recorder import schemas
 from services.recorder.config import RecorderConfig
 from services.recorder.scene import SceneDeriver, SceneParams

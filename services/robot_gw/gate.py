@@ -28,7 +28,8 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-from common.limits import (
+from common.messages import ONE6, ZERO6, ApprovedCommand, Vec6
+from core.limits import (
     A_MAX_MPS2,
     A_MAX_TOLERANCE,
     ROT_A_MAX_RADPS2,
@@ -36,8 +37,7 @@ from common.limits import (
     ramp3,
     step_change,
 )
-from common.messages import ONE6, ZERO6, ApprovedCommand, Vec6
-from common.units import DEG_PER_RAD, MM_PER_M
+from core.units import DEG_PER_RAD, MM_PER_M
 
 from .intake import MAX_PLAUSIBLE_GAP_CYCLES
 

@@ -25,7 +25,7 @@ from xml.sax.saxutils import escape, quoteattr
 from defusedxml import DefusedXmlException, DTDForbidden, EntitiesForbidden, ExternalReferenceForbidden
 from defusedxml.ElementTree import DefusedXMLParser, fromstring
 
-from common.units import MM_PER_M  # RSI speaks mm and degrees
+from core.units import MM_PER_M  # RSI speaks mm and degrees
 
 M_PER_MM = 1.0 / MM_PER_M
 

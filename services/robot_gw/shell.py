@@ -27,7 +27,7 @@ from common.bus import HealthState, LatestBox, Stopper
 from common.cyclecheck import CycleGuard, report_to
 from common.messages import ApprovedCommand, RobotState, SafetyStatus, decoder, encode
 from common.udp import ANC_SIZE, kernel_arrival_ns, stamp_arrivals
-from common.units import MS_PER_NS, NS_PER_S, RAD_PER_DEG
+from core.units import MS_PER_NS, NS_PER_S, RAD_PER_DEG
 
 from .config import RobotGwConfig
 from .gate import (

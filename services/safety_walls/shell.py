@@ -29,7 +29,7 @@ from common.messages import (
     new_epoch,
 )
 from common.runner import Service
-from common.units import NS_PER_S
+from core.units import NS_PER_S
 from services.safety_walls.config import SafetyConfig
 from services.safety_walls.supervisor import SafetySupervisor
 

@@ -15,7 +15,7 @@ which can only shrink a step or replace it by a braking one:
    the eq. 12 factor per axis goes out as ``wall_gain`` so that the controller can tell the walls'
    attenuation (which its model must not follow) from caps and brakes (which it must);
 4. the ramp: the step differs from the step robot_gw commanded last (RobotState.last_step) by
-   a_max * ts^2 at most, speeding up or slowing down (common.limits);
+   a_max * ts^2 at most, speeding up or slowing down (core.limits);
 5. the horizon: the step is approved for ``horizon_cycles`` cycles if that, plus braking at the
    ramp from its end, stays within the outer walls (core.horizon); else for this cycle only, as
    long as a step that then brakes to rest inside the walls; else the hardest braking step the
@@ -30,13 +30,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.limits import brake3, norm3, ramp3, step_change
 from common.messages import ONE6, ZERO6, MotionCommand, RobotState, Vec6, Wrench, Zone
-from common.units import NS_PER_S
 from core.frames import abc_to_matrix
 from core.horizon import plan_within
+from core.limits import brake3, norm3, ramp3, step_change
 from core.payload import external_wrench, wrench_of_payload
 from core.sensorcheck import ForceLimits, Liveness, first_over_limit
+from core.units import NS_PER_S
 from core.walls import orientation_coordinates, wall_steps
 from core.walls import zones as wall_zones
 from services.safety_walls.config import SafetyConfig

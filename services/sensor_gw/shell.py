@@ -23,7 +23,7 @@ from common.bus import HealthState, Log, Stopper
 from common.messages import Reply, encode
 from common.runner import Refusal, Service
 from common.udp import ANC_SIZE, kernel_arrival_ns, stamp_arrivals
-from common.units import MS_PER_NS, NS_PER_S
+from core.units import MS_PER_NS, NS_PER_S
 from services.sensor_gw.config import SensorGwConfig
 from services.sensor_gw.gateway import Histogram, Processor
 from services.sensor_gw.netft import Calibration, NetFtError, calibration_from_config, read_calibration

@@ -61,8 +61,12 @@ class SensorGwConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw
         "Period of the Wrench messages while no robot state is heard, s; with robot states they "
         "follow the robot's own cycle, publish_lead_s before each state is due.", gt=0, le=0.1)] = 0.004
     publish_lead_s: Annotated[float, _d(
-        "How long before the next robot state is due a Wrench message is published, s: long enough "
-        "for it to reach the controller and the supervisor first.", ge=0, le=0.01)] = 0.0006
+        "How long before the next robot state is due (as sensor_gw hears it) a Wrench message is "
+        "published, s: long enough for it to be read, sent and decoded by the controller and the "
+        "supervisor before that state. Measured on loopback (hrc up, TLS through the router): 0.6 ms "
+        "lost the race (the state came first, the force used was a cycle old, on-time 15 %); 1.5 ms "
+        "gave a newest-sample age of 1.6 ms p50 at the robot's packet and on-time 96 %.",
+        ge=0, le=0.01)] = 0.0015
     error_mask: Annotated[int, _d(
         "Status bits that make a record invalid (published with valid=False). Default: every named "
         "Axia error bit; see docs/RDT.md.", ge=1, le=0xFFFFFFFF)] = DEFAULT_ERROR_MASK

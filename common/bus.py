@@ -101,7 +101,7 @@ def declare_history_publisher(session: zenoh.Session, key: str, *, rate_hz: floa
     return zenoh.ext.declare_advanced_publisher(
         session, key, cache=zenoh.ext.CacheConfig(max_samples=samples),
         sample_miss_detection=zenoh.ext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=None),
-        publisher_detection=True, **qos)  # type: ignore[arg-type]
+        publisher_detection=True, **qos)  # type: ignore[arg-type]  # QoS keywords forwarded as given; zenoh checks them
 
 
 def inline(callback: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback:
@@ -358,7 +358,7 @@ def undeclare(*entities: object) -> None:
     """Undeclare Zenoh entities on the way out; one that is already gone is not an error."""
     for entity in entities:
         with contextlib.suppress(zenoh.ZError):
-            entity.undeclare()  # type: ignore[attr-defined]
+            entity.undeclare()  # type: ignore[attr-defined]  # every entity zenoh declares has undeclare(); its stubs share no base class that says so
 
 
 def query_health(session: zenoh.Session, keys: Keys, timeout: float = 2.0) -> dict[str, Health]:
@@ -398,8 +398,8 @@ def percentiles(values: list[float]) -> dict[str, float]:
     return {"p50": pick(0.50), "p99": pick(0.99), "max": s[-1], "n": float(n)}
 
 
-def decode_or_count(sample: zenoh.Sample, dec: msgspec.msgpack.Decoder, health: HealthState,
-                    counter: str = "malformed") -> object | None:
+def decode_or_count(sample: zenoh.Sample, dec: msgspec.msgpack.Decoder[T], health: HealthState,
+                    counter: str = "malformed") -> T | None:
     """Decode one sample's payload, or count it as malformed and return None (bad input is
     counted and dropped, and the next good one is used)."""
     try:

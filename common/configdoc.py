@@ -88,7 +88,7 @@ def _bounds(t: Any) -> str:
 
 def type_name(t: Any) -> str:
     """A short readable name of an inspected type, with its bounds."""
-    names = {msgspec.inspect.FloatType: "float", msgspec.inspect.IntType: "int",
+    names: dict[type, str] = {msgspec.inspect.FloatType: "float", msgspec.inspect.IntType: "int",
              msgspec.inspect.StrType: "str", msgspec.inspect.BoolType: "bool",
              msgspec.inspect.NoneType: "none"}
     if isinstance(t, msgspec.inspect.LiteralType):
@@ -132,7 +132,7 @@ def rows(kind: type, prefix: str = "") -> list[Row]:
     out: list[Row] = []
     forms: dict[str, type] = getattr(kind, "FILE_FORMS", {})
     info = msgspec.inspect.type_info(kind)
-    for f in info.fields:  # type: ignore[attr-defined]
+    for f in info.fields:  # type: ignore[attr-defined]  # kind is a Struct class: its type_info is a StructType
         t, desc = _unwrap(f.type)
         path = f"{prefix}{f.name}"
         if f.name == "cell" and not prefix and issubclass(kind, CellConfig):
@@ -210,7 +210,7 @@ def show(service: str, path: str, cell: str | None = None) -> str:
 
     if service == "cell":
         return yaml.safe_dump(msgspec.to_builtins(load_cell(path)), sort_keys=False)
-    cfg = load_service(path, struct_of(TARGETS[service][0]), cell)
+    cfg: msgspec.Struct = load_service(path, struct_of(TARGETS[service][0]), cell)
     return yaml.safe_dump(msgspec.to_builtins(cfg), sort_keys=False)
 
 

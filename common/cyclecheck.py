@@ -121,7 +121,7 @@ class CycleGuard:
     def __init__(self, service: str, cycle_s: float, ipoc_per_cycle: int,
                  report: Callable[[str], None], **check: float) -> None:
         self.service = service
-        self.check = CycleCheck(cycle_s, ipoc_per_cycle, **check)  # type: ignore[arg-type]
+        self.check = CycleCheck(cycle_s, ipoc_per_cycle, **check)  # type: ignore[arg-type]  # only its float tolerances are forwarded
         self.report = report
         self.reported = False
         self.held = 0  # packets or states seen while not matched

@@ -158,7 +158,7 @@ class LateJoiner:
         """Undeclare everything (already gone is not an error)."""
         for entity in reversed(self.entities):
             try:
-                entity.undeclare()  # type: ignore[attr-defined]
+                entity.undeclare()  # type: ignore[attr-defined]  # every entity zenoh declares has undeclare(); its stubs share no base class that says so
             except zenoh.ZError:
                 continue
         self.entities.clear()

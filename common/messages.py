@@ -12,7 +12,7 @@ base frame's axes), the order of the paper's axes j = 1..6.
 from __future__ import annotations
 
 import secrets
-from typing import Annotated
+from typing import Annotated, Any, TypeVar
 
 import msgspec
 
@@ -213,7 +213,8 @@ TYPE_BY_TOPIC: dict[str, type[msgspec.Struct]] = {
 """Message type per key expression, relative to the cell prefix (the dataflow, written once)."""
 
 encoder = msgspec.msgpack.Encoder()
-_decoders: dict[type, msgspec.msgpack.Decoder] = {}
+_decoders: dict[type, msgspec.msgpack.Decoder[Any]] = {}
+S = TypeVar("S", bound=msgspec.Struct)
 
 
 def encode(msg: msgspec.Struct) -> bytes:
@@ -221,7 +222,7 @@ def encode(msg: msgspec.Struct) -> bytes:
     return encoder.encode(msg)
 
 
-def decoder(kind: type[msgspec.Struct]) -> msgspec.msgpack.Decoder:
+def decoder(kind: type[S]) -> msgspec.msgpack.Decoder[S]:
     """A reusable typed decoder for one message type."""
     dec = _decoders.get(kind)
     if dec is None:
@@ -229,7 +230,7 @@ def decoder(kind: type[msgspec.Struct]) -> msgspec.msgpack.Decoder:
     return dec
 
 
-def decode(data: bytes, kind: type[msgspec.Struct]) -> msgspec.Struct:
+def decode(data: bytes, kind: type[S]) -> S:
     """Decode and validate one message of a known type; raises msgspec.DecodeError if it is not."""
     return decoder(kind).decode(data)
 

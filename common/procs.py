@@ -15,6 +15,7 @@ import socket
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 from common.bus import DIE_WITH_PARENT_ENV
 
@@ -59,7 +60,7 @@ def python_argv(module: str, *args: str) -> list[str]:
 
 
 def start(module: str, *args: str, cwd: Path | None = None, env: dict[str, str] | None = None,
-          **kw: object) -> subprocess.Popen:
+          **kw: Any) -> subprocess.Popen[str]:
     """``python -m module args...`` in the background, text output captured (stdout, stderr)."""
     return subprocess.Popen(python_argv(module, *args), cwd=cwd, env=env if env is not None else child_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)

@@ -214,7 +214,7 @@ class Service:
         """Run ``callback`` on the way out, before what was declared before it is undeclared."""
         self._stack.callback(callback)
 
-    def publisher(self, key: str, *, rate_hz: float, **qos: object) -> zenoh.ext.AdvancedPublisher:
+    def publisher(self, key: str, *, rate_hz: float, **qos: Any) -> zenoh.ext.AdvancedPublisher:
         """A publisher that keeps its last seconds for late joiners (common.bus.declare_history_publisher)."""
         return self.declare(bus.declare_history_publisher(self.session, key, rate_hz=rate_hz, **qos))
 

@@ -142,7 +142,7 @@ def _nine(r: np.ndarray | Sequence[Sequence[float]]) -> Mat9:
     a = np.asarray(r, dtype=float)
     if a.shape != (3, 3):
         raise ValueError(f"expected a 3x3 matrix, got shape {a.shape}")
-    return tuple(a.ravel().tolist())  # type: ignore[return-value]
+    return tuple(a.ravel().tolist())
 
 
 def _matrix(m: Mat9) -> np.ndarray:

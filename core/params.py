@@ -10,7 +10,7 @@ docs/CONTROL.md.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, get_args
+from typing import Annotated, Any, Literal, get_args
 
 import msgspec
 
@@ -31,8 +31,8 @@ Positive = Annotated[float, msgspec.Meta(gt=0)]
 NonNegative = Annotated[float, msgspec.Meta(ge=0)]
 
 
-def _d(text: str, **bounds: object) -> msgspec.Meta:
-    return msgspec.Meta(description=text, **bounds)  # type: ignore[arg-type]
+def _d(text: str, **bounds: Any) -> msgspec.Meta:
+    return msgspec.Meta(description=text, **bounds)
 
 
 class AxisParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -220,10 +220,10 @@ def paper_preset(model: str = "proposed", discretisation: str = "euler") -> Mode
     """
     _check_model(model)
     return ModelParams(
-        model=model,  # type: ignore[arg-type]
-        discretisation=discretisation,  # type: ignore[arg-type]
+        model=model,  # type: ignore[arg-type]  # a Literal checked at run time by _check_model above
+        discretisation=discretisation,  # type: ignore[arg-type]  # a Literal checked at run time by _check_model above
         ts=0.004,
-        axes=(PAPER_AXIS,) * 6,  # type: ignore[arg-type]
+        axes=(PAPER_AXIS,) * 6,
         tank=TankParams() if model == "guarded" else TankParams(enabled=False, initial=0.0, max=0.0),
         follow_robot=False,
     )
@@ -241,4 +241,4 @@ def unstable_preset(model: str = "proposed", discretisation: str = "euler") -> M
 def cell_preset(model: str = "proposed") -> ModelParams:
     """The cell's defaults: ZOH, tank on, +-10 N / +-5 N m deadband, rotational axes at 0.5 m."""
     _check_model(model)
-    return ModelParams(model=model)  # type: ignore[arg-type]
+    return ModelParams(model=model)  # type: ignore[arg-type]  # a Literal checked at run time by _check_model above

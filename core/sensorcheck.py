@@ -32,11 +32,16 @@ Vec3 = tuple[float, float, float]
 class Sample(Protocol):
     """What the checks read of one record (common.messages.ForceSample has it)."""
 
-    ft_sequence: int
-    force: Vec3
-    torque: Vec3
-    valid: bool
-    recv_ns: int
+    @property
+    def ft_sequence(self) -> int: ...
+    @property
+    def force(self) -> Vec3: ...
+    @property
+    def torque(self) -> Vec3: ...
+    @property
+    def valid(self) -> bool: ...
+    @property
+    def recv_ns(self) -> int: ...
 
 
 @dataclass(frozen=True, slots=True)

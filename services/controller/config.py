@@ -19,8 +19,8 @@ from core.params import ModelParams, ModelSettings, cell_preset
 from core.payload import PayloadParams
 
 
-def _d(text: str, **bounds: object) -> msgspec.Meta:
-    return msgspec.Meta(description=text, **bounds)  # type: ignore[arg-type]
+def _d(text: str, **bounds: Any) -> msgspec.Meta:
+    return msgspec.Meta(description=text, **bounds)
 
 
 class ControllerConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_only=True):

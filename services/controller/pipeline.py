@@ -130,7 +130,7 @@ class ControllerCore:
             self.no_force_cycles += 1
             w = NO_FORCE
         else:
-            w = tuple(v * k for v, k in zip(w, self._mask, strict=True))  # type: ignore[assignment]
+            w = tuple(v * k for v, k in zip(w, self._mask, strict=True))  # type: ignore[assignment]  # six in, six out (strict zip)
         self.follow(state, w)
         out = self.model.step(w)
         self._steps.append((state.ipoc, out.delta))

@@ -6,7 +6,7 @@ Each field's description is in its type (the README table is generated from it:
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import msgspec
 
@@ -15,8 +15,8 @@ from core.units import MIB
 Compression = Literal["zstd", "lz4", "none"]
 
 
-def _d(text: str, **bounds: object) -> msgspec.Meta:
-    return msgspec.Meta(description=text, **bounds)  # type: ignore[arg-type]
+def _d(text: str, **bounds: Any) -> msgspec.Meta:
+    return msgspec.Meta(description=text, **bounds)
 
 
 class RecorderConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):

@@ -224,7 +224,7 @@ class SceneDeriver:
                 self._wrench = msg
             return []
         if isinstance(msg, MotionCommand):
-            self._velocity = tuple(msg.velocity[0:3])
+            self._velocity = (msg.velocity[0], msg.velocity[1], msg.velocity[2])
             return []
         if isinstance(msg, SafetyStatus):
             beyond = any(z == Zone.BEYOND for z in msg.zones[0:3])

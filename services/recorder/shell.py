@@ -88,7 +88,7 @@ class WriterThread(threading.Thread):
             self._said_at = now
             self.health.error(f"recording failed: {w.failed}; {w.stats.lost} records not recorded")
             self.log("error", "still_failing", detail=w.failed, lost=w.stats.lost,
-                     for_s=round(now - self._failing_since, 1))
+                     for_s=round(now - (self._failing_since or now), 1))
         elif not w.failed and self._failing_since is not None:
             self.log("warn", "writing_again", lost=w.stats.lost,
                      after_s=round(now - self._failing_since, 1), file=str(w.current_path))

@@ -112,7 +112,7 @@ class Transcoder:
             return
         try:
             if route.kind == "msg":
-                msg = route.dec.decode(payload)  # type: ignore[union-attr]
+                msg = route.dec.decode(payload)  # type: ignore[union-attr]  # kind "msg" routes always carry a decoder
             elif route.kind == "any":
                 msg = decode_any(payload)
             else:
@@ -360,7 +360,7 @@ class RecordingWriter(Transcoder):
             with contextlib.suppress(OSError, ValueError):
                 stream.close()  # its buffer cannot be flushed: the raw file is closed regardless
             with contextlib.suppress(OSError, ValueError):
-                stream.raw.close()  # type: ignore[attr-defined]
+                stream.raw.close()  # type: ignore[attr-defined]  # a BufferedWriter (open(..., "wb")) has .raw
         if path is not None:
             with contextlib.suppress(OSError):
                 if self._good_bytes:

@@ -336,23 +336,23 @@ class Gate:
         target, j = self._target(ipoc, sup)
         prev = self.prev
         if target is not None:
-            t, lt = ramp3(prev[0:3], target[0:3], self.lim_t)  # type: ignore[arg-type]
-            r, lr = ramp3(prev[3:6], target[3:6], self.lim_r)  # type: ignore[arg-type]
+            t, lt = ramp3(prev[0:3], target[0:3], self.lim_t)
+            r, lr = ramp3(prev[3:6], target[3:6], self.lim_r)
             if lt or lr:
                 c[RAMP_LIMITED] += 1
             outcome = APPLIED if j == 0 else CONTINUED
             self.prev_gain = self.current.wall_gain if self.current is not None else ONE6
         else:
-            t = brake3(prev[0:3], self.lim_t)  # type: ignore[arg-type]
-            r = brake3(prev[3:6], self.lim_r)  # type: ignore[arg-type]
+            t = brake3(prev[0:3], self.lim_t)
+            r = brake3(prev[3:6], self.lim_r)
             moving = any(prev)
             outcome = BRAKING if moving else AT_REST
             if moving and not self.prev_braking:
                 c[BRAKING_EVENTS] += 1
         step: Vec6 = (t[0], t[1], t[2], r[0], r[1], r[2])
         if not _finite6(step) or self._over(step):  # cannot happen for checked inputs: defence in depth
-            t = brake3(prev[0:3], self.lim_t)  # type: ignore[arg-type]
-            r = brake3(prev[3:6], self.lim_r)  # type: ignore[arg-type]
+            t = brake3(prev[0:3], self.lim_t)
+            r = brake3(prev[3:6], self.lim_r)
             step = (t[0], t[1], t[2], r[0], r[1], r[2])
             if not _finite6(step) or self._over(step):
                 step = ZERO6

@@ -19,6 +19,7 @@ import math
 import pyexpat
 import re
 from dataclasses import dataclass
+from typing import NoReturn
 from xml.etree.ElementTree import ParseError, TreeBuilder
 from xml.sax.saxutils import escape, quoteattr
 
@@ -158,15 +159,15 @@ class _RobReader:
             self.ipoc.append(data)
 
 
-def _forbid_dtd(name: str, sysid: object, pubid: object, has_internal_subset: object) -> None:
+def _forbid_dtd(name: str, sysid: str | None, pubid: str | None, has_internal_subset: bool) -> NoReturn:
     raise DTDForbidden(name, sysid, pubid)
 
 
-def _forbid_entity(name: str, *rest: object) -> None:
+def _forbid_entity(name: str, *rest: object) -> NoReturn:
     raise EntitiesForbidden(name, None, None, None, None, None)
 
 
-def _forbid_external(context: object, base: object, sysid: object, pubid: object) -> None:
+def _forbid_external(context: str, base: str | None, sysid: str | None, pubid: str | None) -> NoReturn:
     raise ExternalReferenceForbidden(context, base, sysid, pubid)
 
 

@@ -210,9 +210,9 @@ class RobotGateway:
         if valid:
             pkt, arrival, addr = valid[-1]
             self.c["stale_dropped"] += len(valid) - 1
-            self.intake.current = pkt  # type: ignore[assignment]  # the packet being handled
+            self.intake.current = pkt  # type: ignore[assignment]  # the packet being handled: valid (Invalid filtered above)
         else:
-            answerable = [r for r in read if r[0].ipoc is not None] or read  # type: ignore[union-attr]
+            answerable = [r for r in read if r[0].ipoc is not None] or read
             pkt, arrival, addr = answerable[-1]
         self.cycle_for(pkt, addr, arrival)
 
@@ -236,12 +236,12 @@ class RobotGateway:
             delay=pkt.delay, recv_ns=arrival_ns,
             last_step=gate.prev, last_step_ipoc=gate.prev_ipoc, last_step_source=gate.prev_source,
             last_wall_gain=gate.prev_gain,
-            braking=gate.prev_braking, commanded=tuple(gate.commanded),  # type: ignore[arg-type]
+            braking=gate.prev_braking, commanded=tuple(gate.commanded),  # type: ignore[arg-type]  # a 6-list: six out
         )))
         waited = 0
         box = self.approved
         cmd = box.get()[0]
-        fresh = gate.is_new(cmd) and cmd.ipoc >= ipoc
+        fresh = cmd is not None and gate.is_new(cmd) and cmd.ipoc >= ipoc
         if moving and gate.supervisor_reason(self.supervisor()) is None and not fresh:
             # The budget counts from the kernel's arrival stamp (CLOCK_REALTIME), the wait itself on the
             # monotonic clock: a wall-clock step between the two can neither stretch the wait (a step
@@ -257,11 +257,11 @@ class RobotGateway:
                     break
                 self.arrived.clear()
                 cmd = box.get()[0]
-                if gate.is_new(cmd) and cmd.ipoc >= ipoc:
+                if cmd is not None and gate.is_new(cmd) and cmd.ipoc >= ipoc:
                     break
                 self.arrived.wait(remaining / NS_PER_S)
                 cmd = box.get()[0]
-                if gate.is_new(cmd) and cmd.ipoc >= ipoc:
+                if cmd is not None and gate.is_new(cmd) and cmd.ipoc >= ipoc:
                     break
             waited = time.monotonic_ns() - t0
         outcome, corr = gate.decide(ipoc, cmd, self.supervisor()) if moving else gate.decide(ipoc, None, HELD)

@@ -7,7 +7,7 @@ description is in its type (the README table is generated from it: ``python -m c
 
 from __future__ import annotations
 
-from typing import Annotated, ClassVar
+from typing import Annotated, Any, ClassVar
 
 import msgspec
 
@@ -17,8 +17,8 @@ from core.payload import PayloadParams
 from core.walls import WallParams
 
 
-def _d(text: str, **bounds: object) -> msgspec.Meta:
-    return msgspec.Meta(description=text, **bounds)  # type: ignore[arg-type]
+def _d(text: str, **bounds: Any) -> msgspec.Meta:
+    return msgspec.Meta(description=text, **bounds)
 
 
 class SafetyConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_only=True):

@@ -56,6 +56,11 @@ class Verdict:
     braking: bool = False  # the walls' braking check shortened the step or the horizon
 
 
+def _xyz(values: list[float] | tuple[float, ...], at: int) -> tuple[float, float, float]:
+    """Three of a six-vector from ``at`` (position 0 or rotation 3), as a typed triple."""
+    return (values[at], values[at + 1], values[at + 2])
+
+
 def _finite(values: tuple[float, ...]) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -223,23 +228,23 @@ class SafetySupervisor:
             # Arming: refuse while any axis is already beyond its outer wall (a wrong wall config
             # or a robot left outside): the operator could only steer toward a centre they did
             # not choose. Jog the robot inside, or fix the walls.
-            now_zones = tuple(wall_zones(tuple(measured[0:3]), tuple(measured[3:6]), c.walls))
+            now_zones = tuple(wall_zones(_xyz(measured, 0), _xyz(measured, 3), c.walls))
             if Zone.BEYOND in now_zones:
                 self.zones = now_zones
                 return self._hold("pose beyond the outer wall at arming: jog inside or fix the walls")
         ref = self._reference(state, measured)
-        walled, zones = wall_steps(tuple(ref[0:3]), tuple(ref[3:6]), step, c.walls)
+        walled, zones = wall_steps(_xyz(ref, 0), _xyz(ref, 3), step, c.walls)
         self.zones = tuple(zones)
         if walled != step:
             scaled = True
-        gain: Vec6 = tuple(_gain(walled[i], step[i]) for i in range(6))  # type: ignore[assignment]
+        gain: Vec6 = tuple(_gain(walled[i], step[i]) for i in range(6))  # type: ignore[assignment]  # a 6-tuple by construction; mypy cannot count a generator's items
 
         # The ramp, against what robot_gw commanded last (it reports it in every state).
         e = state.last_step if _finite(state.last_step) and len(state.last_step) == 6 else ZERO6
-        rt, l1 = ramp3(e[0:3], walled[0:3], lim_t)  # type: ignore[arg-type]
-        rr, l2 = ramp3(e[3:6], walled[3:6], lim_r)  # type: ignore[arg-type]
+        rt, l1 = ramp3(e[0:3], walled[0:3], lim_t)
+        rr, l2 = ramp3(e[3:6], walled[3:6], lim_r)
         scaled = scaled or l1 or l2
-        ramped: Vec6 = (*rt, *rr)  # type: ignore[assignment]
+        ramped: Vec6 = (*rt, *rr)
         out, plan, braking = self._horizon(ref, e, ramped, lim_t, lim_r)
 
         # Invariants, checked once more on what leaves: finite, within both caps and the ramp.
@@ -296,9 +301,9 @@ class SafetySupervisor:
             return ramped, (ramped,) * (hold - 1), False
         if ok(ramped, 1):
             return ramped, (), False
-        bt = brake3(e[0:3], lim_t)  # type: ignore[arg-type]
-        br = brake3(e[3:6], lim_r)  # type: ignore[arg-type]
-        brake: Vec6 = (*bt, *br)  # type: ignore[assignment]
+        bt = brake3(e[0:3], lim_t)
+        br = brake3(e[3:6], lim_r)
+        brake: Vec6 = (*bt, *br)
         lo, hi = 0.0, 1.0  # the longest feasible step between the hardest brake and the ramped step
         for _ in range(BISECTIONS):
             mid = 0.5 * (lo + hi)
@@ -311,7 +316,7 @@ class SafetySupervisor:
 
 def _mix(a: Vec6, b: Vec6, k: float) -> Vec6:
     """a + k (b - a)."""
-    return tuple(a[i] + k * (b[i] - a[i]) for i in range(6))  # type: ignore[return-value]
+    return tuple(a[i] + k * (b[i] - a[i]) for i in range(6))  # type: ignore[return-value]  # a 6-tuple by construction; mypy cannot count a generator's items
 
 
 def _dist3(a: tuple[float, ...], b: tuple[float, ...]) -> float:

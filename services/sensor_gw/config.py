@@ -6,7 +6,7 @@ Each field's description is in its type (the README table is generated from it:
 
 from __future__ import annotations
 
-from typing import Annotated, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import msgspec
 
@@ -19,8 +19,8 @@ _FALLBACK = ("Fallback only, used when the sensor's web server cannot be read (a
              "counts_per_torque, force_units, torque_units must be given for it to apply; never guessed): ")
 
 
-def _d(text: str, **bounds: object) -> msgspec.Meta:
-    return msgspec.Meta(description=text, **bounds)  # type: ignore[arg-type]
+def _d(text: str, **bounds: Any) -> msgspec.Meta:
+    return msgspec.Meta(description=text, **bounds)
 
 
 class SensorGwConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):

@@ -110,10 +110,10 @@ class Processor:
 
     def tare_software(self) -> Reply:
         """Bias = mean of the last ``tare_samples`` valid samples since the stream (re)started."""
-        n, want = len(self.recent), self.recent.maxlen
+        n, want = len(self.recent), self.recent.maxlen or 0
         if n < want:
             return Reply(ok=False, detail=f"software tare needs {want} valid samples, have {n}")
-        self.bias = tuple(sum(s[i] for s in self.recent) / n for i in range(6))  # type: ignore[assignment]
+        self.bias = tuple(sum(s[i] for s in self.recent) / n for i in range(6))  # type: ignore[assignment]  # a 6-tuple by construction; mypy cannot count a generator's items
         self.biased = True
         self.tares += 1
         f, t = self.bias[:3], self.bias[3:]

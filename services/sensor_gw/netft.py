@@ -127,7 +127,8 @@ def parse_fields(xml: bytes) -> dict[str, str]:
     parser = DefusedXMLParser(target=target, forbid_dtd=True, forbid_entities=True, forbid_external=True)
     try:
         parser.feed(xml)
-        return parser.close()
+        parser.close()
+        return target.values
     except NetFtError:
         raise
     except defusedxml.DefusedXmlException as exc:

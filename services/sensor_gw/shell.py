@@ -15,6 +15,7 @@ import math
 import queue
 import socket
 import time
+from typing import Any
 
 import zenoh
 
@@ -121,7 +122,7 @@ class SensorGateway:
         self.last_rx_ns = 0
         self.last_start_ns = 0
         self.times = Histogram()  # per-sample processing times of this health window
-        self.window: dict[str, object] = {}
+        self.window: dict[str, Any] = {}  # the last health window (floats and percentile dicts)
         self._window_mark = (0, 0, 0, 0)  # health window: start ns, records, published, numbered
         self._share_mark = (0, 0, 0)  # share window: start ns, numbered, published
         self.publisher = svc.publisher(  # late joiners get the last seconds
@@ -294,8 +295,8 @@ class SensorGateway:
         if w:
             health.rates_hz.update(received=float(w["received_hz"]), published=float(w["published_hz"]),
                                    sensor=float(w["sensor_hz"]))
-            health.latency_ms["processing"] = dict(w["processing"])  # type: ignore[arg-type]
-            health.latency_ms["age"] = dict(w["age"])  # type: ignore[arg-type]
+            health.latency_ms["processing"] = dict(w["processing"])
+            health.latency_ms["age"] = dict(w["age"])
             health.rates_hz["robot_cycle"] = 1000.0 / float(w["cycle_ms"]) if w["cycle_ms"] else 0.0
         health.ok = self.streaming and not self.share_low
         health.counters["published_share_pct"] = round(100 * self.share)  # over the last 0.2 s

@@ -30,7 +30,7 @@ T = TypeVar("T")
 
 
 def add_common_args(parser: argparse.ArgumentParser, *, default_cell: str = DEFAULT_CELL) -> None:
-    """The options every service takes (shared/DESIGN.md command-line contract)."""
+    """The options every service takes (docs/ARCHITECTURE.md, the command line every service takes)."""
     parser.add_argument("--config", metavar="FILE", help="YAML configuration (defaults if absent)")
     parser.add_argument("--cell", default=default_cell, help="cell name: keys live under hrc/<cell>/")
     parser.add_argument("--zenoh", metavar="FILE", help="Zenoh configuration (json5)")

@@ -77,7 +77,7 @@ class Launch(Generic[C]):
 
 
 def parser(prog: str, doc: str | None) -> argparse.ArgumentParser:
-    """An argument parser with the options every service takes (shared/DESIGN.md's contract)."""
+    """An argument parser with the options every service takes (docs/ARCHITECTURE.md)."""
     p = argparse.ArgumentParser(prog=prog, description=(doc or prog).splitlines()[0])
     bus.add_common_args(p)
     return p

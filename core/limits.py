@@ -5,7 +5,7 @@ at most ``a_max * ts**2`` (translation, vector norm) and ``rot_a_max * ts**2`` (
 scenario or fault. safety_walls checks every approval's horizon plus the braking distance of this
 ramp from its end; robot_gw brakes along the same ramp when no approval is valid. Both read a_max
 from the cell spec (common/cell.py ``Limits``, whose defaults are the constants here), and robot_gw
-refuses an approval whose ramp is not its own (shared/DESIGN.md, Timing). Pure functions, no I/O.
+refuses an approval whose ramp is not its own (docs/ARCHITECTURE.md, Timing). Pure functions, no I/O.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """An ATI Net F/T / Axia80 stand-in: RDT over UDP and the calibration pages over HTTP.
 
 Independent of the gateway on purpose: its own struct formats, its own XML writer, its own unit
-table, all written from shared/protocols.md, so that a mistake in one side's reading of the
+table, all written from the ATI manuals (docs/RDT.md), so that a mistake in one side's reading of the
 protocol shows up as a failing test instead of cancelling out.
 
 RDT: an 8-byte request ``!HHL`` (0x1234, command, sample_count) arrives on the UDP port; the
@@ -48,7 +48,7 @@ _STREAM_COMMANDS = (_RT_SINGLE, _RT, _BUFFERED)
 _WRAP = 2**32
 _I32_MAX, _I32_MIN = 2**31 - 1, -(2**31)
 
-# Axia80 status bits used here (shared/protocols.md).
+# Axia80 status bits used here (ATI Axia manual; docs/RDT.md).
 BIT_MONITOR_LATCHED = 1 << 16
 BIT_SIMULATED_ERROR = 1 << 28
 BIT_FT_OUT_OF_RANGE = 1 << 30

@@ -49,7 +49,7 @@ _MAX_CHILDREN = 256
 
 KEYS6 = ("X", "Y", "Z", "A", "B", "C")
 
-# The second real <Rob> example's extra SEND elements (shared/protocols.md), plus others seen in the field.
+# The second real <Rob> example's extra SEND elements (docs/RSI.md), plus others seen in the field.
 _FIELD_EXTRAS = (
     '<Tech C11="0.0" C12="0.0" C13="0.0" C14="0.0" C15="0.0" C16="0.0" C17="0.0" C18="0.0" '
     'C19="0.0" C110="0.0"/>',

@@ -3,7 +3,7 @@
 Used by the fuzz test (tests/test_robot_gw_fuzz.py) and the benchmark (bench/bench_robot_gw.py
 --fuzz) against the real robot_gw process. It plays the hostile network, so it shares nothing
 with robot_gw's codec: the base packets come from the KUKA stand-in's writer (sim.kuka.write_rob)
-and the examples of shared/protocols.md; the mutations are byte-level.
+and real packets published by the public RSI drivers (docs/RSI.md); the mutations are byte-level.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ REAL_ROB = (
     b'<EIPos E1="1000.00000" E2="0" E3="0" E4="0" E5="0" E6="6000.00000"/><Delay D="11"/>'
     b"<IPOC>357</IPOC></Rob>"
 )
-"""The first real example of shared/protocols.md (RSI section), as it is."""
+"""A real <Rob> packet as the public RSI drivers document it (docs/RSI.md), as it is."""
 
 ENCODING_NAMES: tuple[str, ...] = (
     "bogus", "rot13", "hex", "zlib", "base64", "bz2", "uu", "quopri", "idna", "punycode", "utf-7",

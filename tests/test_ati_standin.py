@@ -1,4 +1,4 @@
-"""The ATI stand-in speaks RDT as shared/protocols.md says, checked with hand-written structs."""
+"""The ATI stand-in speaks RDT as the ATI manuals say (docs/RDT.md), checked with hand-written structs."""
 
 from __future__ import annotations
 

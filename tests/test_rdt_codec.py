@@ -1,4 +1,4 @@
-"""The gateway's RDT and netft codecs against the byte layout of shared/protocols.md, by hand."""
+"""The gateway's RDT and netft codecs against the byte layout of the ATI manuals (docs/RDT.md), by hand."""
 
 from __future__ import annotations
 

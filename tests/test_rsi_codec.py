@@ -1,5 +1,5 @@
 """RSI codecs: the gateway's (services/robot_gw/rsi.py) and the stand-in's (sim/kuka.py), written
-independently, checked against the real examples of shared/protocols.md, each other and hostile input."""
+independently, checked against real packets of the public RSI drivers (docs/RSI.md), each other and hostile input."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from services.robot_gw.rsi import (
 )
 from sim.kuka import SenFormatError, correction_of, read_sen, write_rob
 
-# --- the real examples (shared/protocols.md, RSI section); facts, copied as they are --------------
+# --- the real examples (the public RSI drivers, docs/RSI.md); facts, copied as they are --------------
 ROB_1 = (
     b'<Rob Type="KUKA"><RIst X="5.32000" Y="6.4" Z="111.30000" A="12.20000" B="0.00000" C="12.50000"/>'
     b'<AIPos A1="8.2" A2="0" A3="0" A4="0" A5="0" A6="-12.50000"/>'

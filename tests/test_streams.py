@@ -1,7 +1,7 @@
 """Stream recognition: old-stream records after a stall and restart are told from the new stream by
 ft_sequence, and every counter is exact (definitions in services/sensor_gw/streams.py).
 
-The model below is a sensor written from shared/protocols.md, not from the tracker: successive
+The model below is a sensor written from the ATI manuals (docs/RDT.md), not from the tracker: successive
 requests (runs) numbered 1..L by rdt_sequence, ft_sequence counting k ticks per record from
 power-up and never reset, the next run starting some ticks after the last record of the previous
 one. On the way: drops, duplicates, records delayed by 1-20 arrivals (also across a restart), and

@@ -62,7 +62,7 @@ def main(conf: Launch[RobotGwConfig]) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Command-line options (shared/DESIGN.md command-line contract)."""
+    """Command-line options (docs/ARCHITECTURE.md, the command line every service takes)."""
     p = runner.parser(PROG, __doc__)
     p.add_argument("--rsi-bind", metavar="HOST:PORT",
                    help="UDP address the robot sends to (default: the config's rsi_bind, 127.0.0.1:49152)")

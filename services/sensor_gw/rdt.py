@@ -1,6 +1,6 @@
 """ATI Raw Data Transfer (RDT) codec: requests out, records in, status bits named.
 
-Pure bytes in and out, no sockets. Layout (shared/protocols.md, ATI Net F/T and Axia80 manuals):
+Pure bytes in and out, no sockets. Layout (ATI Net F/T and Axia80 manuals; docs/RDT.md):
 a request is 8 bytes big-endian ``u16 header 0x1234, u16 command, u32 sample_count``; a record is
 36 bytes big-endian ``u32 rdt_sequence, u32 ft_sequence, u32 status, i32 Fx Fy Fz Tx Ty Tz``
 (counts); a datagram carries one record (real-time mode) or several (buffered mode, 1-40).
@@ -35,7 +35,7 @@ U32_MODULUS = 1 << 32
 
 
 class Status(enum.IntFlag):
-    """Axia80 / Net F/T status word bits (shared/protocols.md, ATI Axia manual)."""
+    """Axia80 / Net F/T status word bits (ATI Axia manual; docs/RDT.md)."""
 
     TEMPERATURE = 1 << 0
     SUPPLY_VOLTAGE = 1 << 1

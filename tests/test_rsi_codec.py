@@ -1,5 +1,6 @@
 """RSI codecs: the gateway's (services/robot_gw/rsi.py) and the stand-in's (sim/kuka.py), written
-independently, checked against real packets of the public RSI drivers (docs/RSI.md), each other and hostile input."""
+independently, checked against real packets of the public RSI drivers (docs/RSI.md), each other
+and hostile input."""
 
 from __future__ import annotations
 

@@ -91,14 +91,27 @@ class HealthRow(msgspec.Struct):
     latency_ms: dict[str, dict[str, float]] = {}
 
 
+class EarlierRow(msgspec.Struct, array_like=True):
+    """The sequence and timing fields of one earlier record a Wrench carries (a ForceSample)."""
+
+    ft_sequence: int
+    rdt_sequence: int
+    force: list[float]
+    torque: list[float]
+    valid: bool
+    status: int
+    recv_ns: int
+
+
 class WrenchRow(msgspec.Struct):
-    """The sequence and timing fields of a recorded Wrench."""
+    """The sequence and timing fields of a recorded Wrench, and of the records it carries."""
 
     seq: int = 0
     stamp_ns: int = 0
     recv_ns: int = 0
     rdt_sequence: int = 0
     ft_sequence: int = 0
+    earlier: list[EarlierRow] = []
 
 
 _stamped = msgspec.json.Decoder(Stamped)
@@ -125,6 +138,8 @@ def read_recording(path: Path, cell: str) -> dict:
         if key == "ft/wrench":
             w = _wrench.decode(message.data)
             per_key[key].setdefault(0, []).append(w.seq)
+            for e in w.earlier:  # one row per record, oldest first: the stream, not the messages
+                wrench.append((w.seq, e.rdt_sequence, e.ft_sequence, e.recv_ns, w.stamp_ns))
             wrench.append((w.seq, w.rdt_sequence, w.ft_sequence, w.recv_ns, w.stamp_ns))
             continue
         if key.startswith("health/"):
@@ -165,11 +180,12 @@ STALL_MS = 3.0  # a wrench stream gap longer than this (1 kHz nominal) is a stal
 def wrench_stream(w: np.ndarray, t_from: int, t_to: int) -> dict:
     """How regular the force stream was while the cell cycled, and where each stall came from.
 
-    Between two recorded Wrench messages (sensor_gw's recv_ns, taken when it read the datagram), a
-    gap over STALL_MS is a stall. The stand-in's ft_sequence comes from its clock at send time: when
-    it advanced over at least half the gap, the stand-in sent late; otherwise the record was sent on
-    time and sensor_gw read it late. A Wrench.seq jump is a message published but not recorded (such
-    gaps are counted apart).
+    Between two records (sensor_gw's recv_ns, the kernel's arrival stamp of its datagram; a Wrench
+    carries every record since the last one, so these are the sensor's records, not the once-a-cycle
+    messages), a gap over STALL_MS is a stall. The stand-in's ft_sequence comes from its clock at
+    send time: when it advanced over at least half the gap, the stand-in sent late; otherwise the
+    record was sent on time and sensor_gw read it late. A Wrench.seq jump is a message published but
+    not recorded (such gaps are counted apart).
     """
     w = w[(w[:, 3] >= t_from) & (w[:, 3] <= t_to)]
     if len(w) < 2:
@@ -180,11 +196,13 @@ def wrench_stream(w: np.ndarray, t_from: int, t_to: int) -> dict:
     ft_per_ns = max(1, int(w[-1, 2] - w[0, 2])) / span_ns  # the stand-in's internal rate
     stall = gap > STALL_MS * NS_PER_MS
     unrecorded = stall & (d_seq > 1)  # published messages fall in the gap: the recording's, not the stream's
-    stall &= d_seq == 1
+    stall &= d_seq <= 1  # the same message (0) or the next (1)
     standin = stall & (d_ft >= 0.5 * gap * ft_per_ns)
     return {
-        "messages": len(w),
+        "records": len(w),
+        "messages": len(np.unique(w[:, 0])),
         "rate_hz": round(len(w) / (span_ns / NS_PER_S), 1),
+        "message_rate_hz": round(len(np.unique(w[:, 0])) / (span_ns / NS_PER_S), 1),
         "standin_internal_rate_hz": round(ft_per_ns * NS_PER_S, 1),
         "interarrival_ms": pct(gap),
         "stalls": int(stall.sum()),
@@ -193,7 +211,7 @@ def wrench_stream(w: np.ndarray, t_from: int, t_to: int) -> dict:
         "gaps_over_unrecorded_messages": int(unrecorded.sum()),
         "rdt_records_skipped_by_sensor_gw": int((d_rdt[d_rdt > 1] - 1).sum()),
         "seq_missing_in_recording": int((d_seq[d_seq > 1] - 1).sum()),
-        "sensor_gw_read_to_publish_ms": pct(w[:, 4] - w[:, 3]),
+        "sensor_gw_read_to_publish_ms": pct(w[:, 4] - w[:, 3]),  # each record: arrival -> its message
     }
 
 
@@ -687,7 +705,8 @@ def wrench_line(w: dict) -> str:
     """The force stream's regularity in one line."""
     if not w:
         return "no wrench recorded"
-    return (f"{w['rate_hz']:.0f} Hz recorded; gaps p99 {w['interarrival_ms']['p99']:.2f} max "
+    return (f"{w['rate_hz']:.0f} records/s in {w.get('message_rate_hz', 0):.0f} messages/s; record gaps "
+            f"p99 {w['interarrival_ms']['p99']:.2f} max "
             f"{w['interarrival_ms']['max']:.2f} ms; stalls > {STALL_MS:g} ms: {w['stalls']} (stand-in late "
             f"{w['stalls_standin_sent_late']}, sensor_gw late {w['stalls_sensor_gw_read_late']}); sensor_gw "
             f"read->publish p99 {w['sensor_gw_read_to_publish_ms']['p99']:.2f} ms")

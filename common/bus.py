@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 from typing import Generic, TypeVar
 
 import msgspec
+import numpy as np
 import zenoh
 import zenoh.ext
 
@@ -274,11 +275,45 @@ class Log:
                 self.publisher.put(line.encode())
 
 
+class LatencyWindow:
+    """The last ``keep`` latencies of one kind, in ms: O(1) to add inside a cycle (one store into a
+    preallocated array), percentiles only when asked. The one latency statistic of every service."""
+
+    __slots__ = ("n", "values")
+
+    def __init__(self, keep: int) -> None:
+        if keep < 1:
+            raise ValueError("a latency window keeps at least one value")
+        self.values = np.zeros(keep)
+        self.n = 0  # added since the last clear (the window holds the last min(n, keep))
+
+    def add(self, ms: float) -> None:
+        """One latency, ms."""
+        self.values[self.n % self.values.shape[0]] = ms
+        self.n += 1
+
+    def clear(self) -> None:
+        """Forget what was added (a window per health period)."""
+        self.n = 0
+
+    def summary(self) -> dict[str, float]:
+        """p50, p99, p99.9 and max of what the window holds and n (how many); empty: n = 0, zeros."""
+        k = min(self.n, self.values.shape[0])
+        if not k:
+            return {"p50": 0.0, "p99": 0.0, "p999": 0.0, "max": 0.0, "n": 0.0}
+        arr = self.values[:k]
+        p50, p99, p999 = np.percentile(arr, (50, 99, 99.9))
+        return {"p50": float(p50), "p99": float(p99), "p999": float(p999), "max": float(arr.max()),
+                "n": float(k)}
+
+
 class HealthState:
-    """Counters, rates and last error of one service, answered on its health queryable.
+    """Counters, rates, latencies and last error of one service, answered on its health queryable.
 
     The one shape of health for all five services: ``counters`` is the only counter store (a cycle
-    may increment ``counters[name]`` directly); ``extra`` copies a rule's own counters in on demand.
+    may increment ``counters[name]`` directly); ``extra`` copies a rule's own counters in on demand;
+    every latency is a :class:`LatencyWindow` from :meth:`window`, summarised into ``latency_ms`` on
+    each query, or by the owner's cycle in its idle slack (``summarise_on_query = False``).
     """
 
     def __init__(self, service: str) -> None:
@@ -291,6 +326,21 @@ class HealthState:
         self.ok = True
         self.seq = 0
         self.extra: Callable[[HealthState], None] | None = None  # refreshes fields on demand
+        self.windows: dict[str, LatencyWindow] = {}
+        self.summarise_on_query = True
+
+    def window(self, name: str, keep: int) -> LatencyWindow:
+        """The latency window ``name`` (created on first use), reported as ``latency_ms[name]``."""
+        w = self.windows.get(name)
+        if w is None:
+            w = self.windows[name] = LatencyWindow(keep)
+        return w
+
+    def summarise(self) -> None:
+        """Every window's percentiles into ``latency_ms`` (a window with nothing yet is left out)."""
+        for name, w in list(self.windows.items()):
+            if w.n:
+                self.latency_ms[name] = w.summary()
 
     def zero(self, *names: str) -> None:
         """Declare counters at 0, so that every answer carries them (0 is counted, not missing)."""
@@ -310,6 +360,8 @@ class HealthState:
         """The current Health message."""
         if self.extra is not None:
             self.extra(self)
+        if self.summarise_on_query:
+            self.summarise()
         self.seq += 1
         return Health(
             service=self.service,

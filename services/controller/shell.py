@@ -12,7 +12,7 @@ import time
 import zenoh
 
 from common import bus
-from common.bus import HealthState, LatestBox, decode_or_count, percentiles
+from common.bus import HealthState, LatestBox, decode_or_count
 from common.cyclecheck import CycleGuard, report_to
 from common.messages import MotionCommand, RobotState, Vec6, Wrench, decoder, encode, new_epoch
 from common.runner import Service
@@ -34,9 +34,9 @@ class ControllerShell:
         self.seq = 0
         self.wrench_box: LatestBox[Wrench] = LatestBox()
         self.pose: Vec6 | None = None  # the newest robot pose (the overload check's payload compensation)
-        self.compute_us: list[float] = []
-        self.wrench_age_ms: list[float] = []  # newest force sample's arrival -> the robot packet's, ms
         self.health = svc.health
+        self.compute_ms = self.health.window("compute", LATENCY_WINDOW)  # state's callback, start to put
+        self.wrench_age_ms = self.health.window("wrench_age", LATENCY_WINDOW)  # newest force -> packet
         self.health.zero(*COUNTERS)
         self.health.extra = self._refresh_health
         self.cycle = CycleGuard(svc.name, config.cell.cycle.cycle_s, config.cell.cycle.ipoc_per_cycle,
@@ -86,12 +86,8 @@ class ControllerShell:
         self.pub.put(encode(cmd))
         self.health.count("commands")
         if used and wrench is not None and state.recv_ns:  # the force's age at the packet's arrival
-            self.wrench_age_ms.append((state.recv_ns - wrench.recv_ns) * MS_PER_NS)
-            if len(self.wrench_age_ms) > LATENCY_WINDOW:
-                del self.wrench_age_ms[: LATENCY_WINDOW // 2]
-        self.compute_us.append((time.perf_counter_ns() - t0) / 1000.0)
-        if len(self.compute_us) > LATENCY_WINDOW:
-            del self.compute_us[: LATENCY_WINDOW // 2]
+            self.wrench_age_ms.add((state.recv_ns - wrench.recv_ns) * MS_PER_NS)
+        self.compute_ms.add((time.perf_counter_ns() - t0) * MS_PER_NS)
 
     def _refresh_health(self, h: HealthState) -> None:
         """The rule's own counters into the health answer (a Zenoh thread; reads only)."""
@@ -102,6 +98,4 @@ class ControllerShell:
         h.counters["frozen_sensor_cycles"] = self.core.frozen_cycles
         h.counters["sensor_frozen"] = int(self.core.liveness.frozen)
         h.counters.update(self.cycle.counters())
-        h.latency_ms["wrench_age"] = percentiles(list(self.wrench_age_ms))
-        h.latency_ms["compute"] = {k: (v if k == "n" else v / 1000.0)  # us -> ms, but not the count
-                                   for k, v in percentiles(list(self.compute_us)).items()}
+

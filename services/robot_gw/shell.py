@@ -133,16 +133,16 @@ class RobotGateway:
         health.zero(*COUNTERS)
         self.c = health.counters  # the cycle counts straight into the health answer
         n = cfg.latency_window
-        self.lat_reply = np.zeros(n)  # ms, kernel arrival -> reply sent
-        self.lat_proc = np.zeros(n)  # ms, datagram in user space -> reply sent, minus waiting for the command
-        self.lat_wake = np.zeros(n)  # ms, kernel arrival -> datagram in user space (scheduling)
-        self.lat_e2e = np.zeros(n)  # ms, force sample read by sensor_gw -> reply sent (applied only)
-        self.e2e_n = 0
+        h = self.health
+        h.summarise_on_query = False  # percentiles in the cycle's idle slack (refresh_health), not per query
+        self.lat_reply = h.window("reply", n)  # ms, kernel arrival -> reply sent
+        self.lat_proc = h.window("processing", n)  # ms, datagram in user space -> reply sent, minus waiting
+        self.lat_wake = h.window("wakeup", n)  # ms, kernel arrival -> datagram in user space (scheduling)
+        self.lat_e2e = h.window("e2e", n)  # ms, force sample read by sensor_gw -> reply sent (applied only)
         self.t_start = 0
-        self.lat_n = 0
         self._approved_dec = decoder(ApprovedCommand)
         self._status_dec = decoder(SafetyStatus)
-        np.percentile(self.lat_reply[:10], (50, 99, 99.9))  # the first call costs ~10 ms: not in a cycle
+        np.percentile(np.zeros(10), (50, 99, 99.9))  # the first call costs ~10 ms: not in a cycle
 
     # -- Zenoh callbacks: decode, store, signal; nothing else ------------------------------------
     def on_approved(self, sample: zenoh.Sample) -> None:
@@ -275,9 +275,7 @@ class RobotGateway:
             c["applied_previous_ipoc"] += 1
         cur = gate.current
         if outcome != BRAKING and cur is not None and cur.wrench_recv_ns:
-            i = self.e2e_n % self.lat_e2e.shape[0]
-            self.lat_e2e[i] = (time.time_ns() - cur.wrench_recv_ns) * MS_PER_NS
-            self.e2e_n += 1
+            self.lat_e2e.add((time.time_ns() - cur.wrench_recv_ns) * MS_PER_NS)
 
     def answer_invalid(self, bad: Invalid, addr: tuple, arrival_ns: int) -> None:
         """An invalid packet (intake's verdict): with a readable IPOC, answer fail-safe; else drop."""
@@ -311,11 +309,9 @@ class RobotGateway:
         c["replies"] += 1
         if hold:
             c["holds"] += 1
-        i = self.lat_n % self.lat_reply.shape[0]
-        self.lat_reply[i] = (done - arrival_ns) * MS_PER_NS
-        self.lat_proc[i] = (done - self.t_start - waited_ns) * MS_PER_NS
-        self.lat_wake[i] = (self.t_start - arrival_ns) * MS_PER_NS
-        self.lat_n += 1
+        self.lat_reply.add((done - arrival_ns) * MS_PER_NS)
+        self.lat_proc.add((done - self.t_start - waited_ns) * MS_PER_NS)
+        self.lat_wake.add((self.t_start - arrival_ns) * MS_PER_NS)
 
     def refresh_health(self, _h: HealthState | None = None, *, percentiles: bool = True) -> None:
         """Copy counters (and latency percentiles, in idle slack only) into the health state."""
@@ -342,17 +338,8 @@ class RobotGateway:
         h.counters["supervisor_present"] = int(self.supervisor_present)
         last = self.last_packet_mono  # -1: no packet yet; else ms since the robot's last packet
         h.counters["last_packet_age_ms"] = -1 if last is None else round((time.monotonic() - last) * 1000)
-        n = min(self.lat_n, self.lat_reply.shape[0])
-        ne = min(self.e2e_n, self.lat_e2e.shape[0])
-        if n and percentiles:
-            series = [("reply", self.lat_reply[:n]), ("processing", self.lat_proc[:n]),
-                      ("wakeup", self.lat_wake[:n])]
-            if ne:
-                series.append(("e2e", self.lat_e2e[:ne]))
-            for name, arr in series:
-                p50, p99, p999 = np.percentile(arr, (50, 99, 99.9))
-                h.latency_ms[name] = {"p50": float(p50), "p99": float(p99), "p999": float(p999),
-                                      "max": float(arr.max()), "n": float(len(arr))}
+        if percentiles:
+            h.summarise()
 
 
 def open_socket(bind: str) -> socket.socket:

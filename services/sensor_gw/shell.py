@@ -26,7 +26,7 @@ from common.runner import Refusal, Service
 from common.udp import ANC_SIZE, kernel_arrival_ns, stamp_arrivals
 from core.units import MS_PER_NS, NS_PER_S
 from services.sensor_gw.config import SensorGwConfig
-from services.sensor_gw.gateway import Histogram, Processor
+from services.sensor_gw.gateway import Processor
 from services.sensor_gw.netft import Calibration, NetFtError, calibration_from_config, read_calibration
 from services.sensor_gw.rdt import (
     CMD_SET_SOFTWARE_BIAS,
@@ -41,6 +41,7 @@ SHARE_WINDOW_NS = 200_000_000  # window of the published-share check behind heal
 MAX_DATAGRAMS_PER_DRAIN = 4096  # bounds one drain so tare queries and silence checks still run
 RECV_BYTES = 65536
 EXIT_NO_CALIBRATION = 3  # no calibration could be had (it is never guessed)
+WINDOW_KEEP = 20_000  # latencies kept per health window: 80 s of drains at 250 per second
 
 
 class StartError(Refusal):
@@ -109,7 +110,11 @@ class SensorGateway:
         self.sock.setblocking(False)
         period, lead = round(cfg.publish_period_s * NS_PER_S), round(cfg.publish_lead_s * NS_PER_S)
         self.clock = PublishClock(period, lead)
-        self.ages = Histogram()  # ms from the newest record's arrival to its message's put, this window
+        health.summarise_on_query = False  # summarised once per health window, by the loop
+        # a health window's drains (250/s; the window's length is a config bound: 60 s at most)
+        keep = WINDOW_KEEP
+        self.ages = health.window("age", keep)  # ms, the newest record's arrival -> its message's put
+        self.times = health.window("processing", keep)  # ms, one drain: read, decode, publish
         self.tare_queries: queue.SimpleQueue[zenoh.Query] = queue.SimpleQueue()
         self.start_requests = 0
         self.restarts = 0
@@ -121,7 +126,6 @@ class SensorGateway:
         self.share_lows = 0  # windows that went low (events)
         self.last_rx_ns = 0
         self.last_start_ns = 0
-        self.times = Histogram()  # per-sample processing times of this health window
         self.window: dict[str, Any] = {}  # the last health window (floats and percentile dicts)
         self._window_mark = (0, 0, 0, 0)  # health window: start ns, records, published, numbered
         self._share_mark = (0, 0, 0)  # share window: start ns, numbered, published
@@ -233,16 +237,15 @@ class SensorGateway:
                 "received_hz": (proc.records - window_records) / span,
                 "published_hz": (proc.published - window_published) / span,
                 "sensor_hz": (proc.stats.numbered - window_numbered) / span,
-                "processing": self.times.summary(),
-                "age": self.ages.summary(),
                 "cycle_ms": self.clock.cycle() * MS_PER_NS if self.clock.following(now) else 0.0,
             }
             self._window_mark = (now, proc.records, proc.published, proc.stats.numbered)
             drops = read_drops(self.sock)
             self.kernel_drops = -1 if drops is None else drops
             self.svc.keep_realtime()  # threads Zenoh started since
-            self.times = Histogram()
-            self.ages = Histogram()
+            self.health.summarise()  # this window's latencies into the health answer, then a new window
+            self.times.clear()
+            self.ages.clear()
 
     def _check_share(self, numbered: int, published: int) -> None:
         """Health is not ok while far fewer records are published than the sensor numbered."""
@@ -295,8 +298,6 @@ class SensorGateway:
         if w:
             health.rates_hz.update(received=float(w["received_hz"]), published=float(w["published_hz"]),
                                    sensor=float(w["sensor_hz"]))
-            health.latency_ms["processing"] = dict(w["processing"])
-            health.latency_ms["age"] = dict(w["age"])
             health.rates_hz["robot_cycle"] = 1000.0 / float(w["cycle_ms"]) if w["cycle_ms"] else 0.0
         health.ok = self.streaming and not self.share_low
         health.counters["published_share_pct"] = round(100 * self.share)  # over the last 0.2 s

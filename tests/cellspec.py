@@ -6,7 +6,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import yaml
+
+from services.robot_gw.config import RobotGwConfig
+from services.robot_gw.gate import Gate
+from services.robot_gw.shell import gate_params
 
 
 def write_cell(folder: Path, name: str, **facts: Any) -> Path:
@@ -15,3 +20,8 @@ def write_cell(folder: Path, name: str, **facts: Any) -> Path:
     path = folder / "cell.yaml"
     path.write_text(yaml.safe_dump({"name": name, **facts}, sort_keys=False))
     return path
+
+
+def gate_with(**changes: Any) -> Gate:
+    """robot_gw's gate as built from the default config and cell spec, with ``changes`` to its params."""
+    return Gate(msgspec.structs.replace(gate_params(RobotGwConfig()), **changes))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+from cellspec import gate_with
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -17,7 +18,6 @@ from common.messages import ZERO6, ApprovedCommand, MotionCommand, RobotState, W
 from core.limits import A_MAX_MPS2
 from core.payload import PayloadParams
 from core.walls import WallAxis, WallParams
-from services.robot_gw.gate import Gate
 from services.robot_gw.gate import SupervisorView as SupView
 from services.safety_walls.config import SafetyConfig
 from services.safety_walls.supervisor import SafetySupervisor
@@ -51,7 +51,7 @@ fault = st.tuples(
 def test_no_sequence_of_inputs_makes_a_step_change_over_a_max_or_passes_the_outer_wall(
         pushes, faults, start) -> None:
     sup = SafetySupervisor(CONFIG)
-    gate = Gate(ipoc_per_cycle=STEP, ts=TS, max_step_mm=1.5)
+    gate = gate_with(ipoc_per_cycle=STEP, cycle_s=TS, max_step_mm=1.5)
     pos = [start, 0.0, 0.0]
     in_flight: list[tuple[int, ApprovedCommand]] = []  # (due cycle, approval)
     newest: ApprovedCommand | None = None

@@ -8,6 +8,7 @@ import re
 
 import msgspec
 import pytest
+from cellspec import gate_with
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -54,8 +55,8 @@ OK = SupervisorView(present=True, heartbeat_age_s=0.01, epoch=7)
 
 
 def gate() -> Gate:
-    return Gate(ipoc_per_cycle=STEP, max_age_cycles=MAX_AGE, max_step_mm=LIM_MM, max_step_deg=LIM_DEG,
-                heartbeat_stale_s=STALE_S, ts=TS)
+    return gate_with(ipoc_per_cycle=STEP, max_age_cycles=MAX_AGE, max_step_mm=LIM_MM, max_step_deg=LIM_DEG,
+                heartbeat_stale_s=STALE_S, cycle_s=TS)
 
 
 def cmd(seq: int, ipoc: int, delta=(A / 2, 0, 0, 0, 0, 0), epoch: int = 7, plan=(), **kw) -> ApprovedCommand:
@@ -195,7 +196,7 @@ def test_epoch_watch_holds_while_a_replaced_run_still_beats() -> None:
 
 
 def test_require_ok_holds_while_the_supervisor_says_not_ok() -> None:
-    g = Gate(require_ok=True)
+    g = gate_with(require_ok=True)
     sup = SupervisorView(present=True, heartbeat_age_s=0.0, ok=False)
     assert g.decide(100, cmd(1, 100, epoch=0), sup) == (AT_REST, HOLD)
     assert g.counters[NO_SUPERVISOR] == 1
@@ -370,8 +371,8 @@ def test_without_delay_an_ipoc_gap_still_restarts_the_ramp_from_zero() -> None:
 
 
 def test_with_holdon_a_late_cycle_repeats_the_last_executed_step() -> None:
-    g = Gate(ipoc_per_cycle=STEP, max_age_cycles=MAX_AGE, max_step_mm=LIM_MM, max_step_deg=LIM_DEG,
-             heartbeat_stale_s=STALE_S, ts=TS, holdon=True)
+    g = gate_with(ipoc_per_cycle=STEP, max_age_cycles=MAX_AGE, max_step_mm=LIM_MM, max_step_deg=LIM_DEG,
+             heartbeat_stale_s=STALE_S, cycle_s=TS, holdon=True)
     n = 10  # still on the ramp up: each step longer than the one before
     for k in range(n):
         ipoc = 100 + k * STEP

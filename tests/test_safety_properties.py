@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 import msgspec
+from cellspec import gate_with
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -28,7 +29,7 @@ from common.messages import ApprovedCommand, ForceSample, MotionCommand, RobotSt
 from core.payload import PayloadParams
 from core.units import DEG_PER_RAD, MM_PER_M
 from core.walls import WallAxis, WallParams
-from services.robot_gw.gate import Gate, SupervisorView
+from services.robot_gw.gate import SupervisorView
 from services.safety_walls.config import SafetyConfig
 from services.safety_walls.supervisor import SafetySupervisor
 
@@ -76,8 +77,8 @@ def wrench(k: int) -> Wrench:
 
 
 def run(events: list[Cycle]) -> None:
-    gate = Gate(ipoc_per_cycle=STEP, max_age_cycles=4, max_step_mm=1.5, max_step_deg=0.25,
-                heartbeat_stale_s=0.1, ts=TS, a_max=CONFIG.accel_cap, rot_a_max=CONFIG.rot_accel_cap)
+    gate = gate_with(ipoc_per_cycle=STEP, max_age_cycles=4, max_step_mm=1.5, max_step_deg=0.25,
+                heartbeat_stale_s=0.1, cycle_s=TS, a_max=CONFIG.accel_cap, rot_a_max=CONFIG.rot_accel_cap)
     sup = SafetySupervisor(CONFIG)
     epoch, seq = 1000, 0
     pos = [0.0, 0.0, 0.0]

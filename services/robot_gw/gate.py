@@ -28,11 +28,11 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+import msgspec
+
 from common.messages import ONE6, ZERO6, ApprovedCommand, Vec6
 from core.limits import (
-    A_MAX_MPS2,
     A_MAX_TOLERANCE,
-    ROT_A_MAX_RADPS2,
     brake3,
     ramp3,
     step_change,
@@ -141,34 +141,38 @@ def _finite6(v: tuple[float, ...]) -> bool:
     return len(v) == 6 and all(isinstance(x, float | int) and math.isfinite(x) for x in v)
 
 
+class GateParams(msgspec.Struct, frozen=True, kw_only=True):
+    """What the gate's rule reads, built once at start from robot_gw's config and the cell spec
+    (services.robot_gw.shell.gate_params); no defaults of its own, so no second source of a limit."""
+
+    cycle_s: float  # the RSI cycle, s (cell spec: cycle.cycle_s)
+    ipoc_per_cycle: int  # IPOC units per cycle (cell spec)
+    a_max: float  # the braking ramp, m/s^2 (cell spec: limits.a_max); approvals must carry the same
+    rot_a_max: float  # rad/s^2, the same for rotation
+    max_age_cycles: int  # how many cycles an approval's plan may be executed after its own
+    max_step_mm: float  # the hard clamp of one step, mm
+    max_step_deg: float  # the same for rotation, deg
+    heartbeat_stale_s: float  # the supervisor's heartbeat older than this: no motion
+    require_ok: bool  # also hold while the supervisor's status is not ok
+    holdon: bool  # the robot repeats its last correction in a late cycle (HOLDON=1), else zero
+
+
 class Gate:
     """Decides, packet by packet, the step to command: the newest approval's, or a braking step."""
 
-    def __init__(
-        self,
-        *,
-        ipoc_per_cycle: int = 4,
-        max_age_cycles: int = 4,
-        max_step_mm: float = 1.5,
-        max_step_deg: float = 0.25,
-        heartbeat_stale_s: float = 0.1,
-        require_ok: bool = False,
-        ts: float = 0.004,
-        a_max: float = A_MAX_MPS2,
-        rot_a_max: float = ROT_A_MAX_RADPS2,
-        holdon: bool = False,
-    ) -> None:
-        self.ipoc_per_cycle = ipoc_per_cycle
-        self.max_age_cycles = max_age_cycles
-        self.max_step_mm = max_step_mm
-        self.max_step_deg = max_step_deg
-        self.heartbeat_stale_s = heartbeat_stale_s
-        self.require_ok = require_ok
-        self.a_max = a_max
-        self.rot_a_max = rot_a_max
-        self.lim_t = step_change(a_max, ts)  # m per cycle per cycle
-        self.lim_r = step_change(rot_a_max, ts)  # rad per cycle per cycle
-        self.holdon = holdon  # the robot repeats its last correction in a late cycle (HOLDON=1), else zero
+    def __init__(self, params: GateParams) -> None:
+        self.params = params
+        self.ipoc_per_cycle = params.ipoc_per_cycle
+        self.max_age_cycles = params.max_age_cycles
+        self.max_step_mm = params.max_step_mm
+        self.max_step_deg = params.max_step_deg
+        self.heartbeat_stale_s = params.heartbeat_stale_s
+        self.require_ok = params.require_ok
+        self.a_max = params.a_max
+        self.rot_a_max = params.rot_a_max
+        self.lim_t = step_change(params.a_max, params.cycle_s)  # m per cycle per cycle
+        self.lim_r = step_change(params.rot_a_max, params.cycle_s)  # rad per cycle per cycle
+        self.holdon = params.holdon
         self.last_applied: tuple[int, int] | None = None  # (epoch, seq) of the last accepted approval
         self.retired: deque[int] = deque(maxlen=RETIRED_EPOCHS)  # epochs replaced by a newer accepted one
         self.current: ApprovedCommand | None = None  # the approval being executed

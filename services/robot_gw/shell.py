@@ -43,6 +43,7 @@ from .gate import (
     REJECT_REASONS,
     EpochWatch,
     Gate,
+    GateParams,
     SupervisorView,
 )
 from .intake import Intake, Invalid, IpocClock
@@ -89,6 +90,16 @@ def make_encoder(cfg: RobotGwConfig) -> SenEncoder:
     return SenEncoder(sen_type, tag, extras, cfg.max_step_mm, cfg.max_step_deg, cfg.decimals)
 
 
+def gate_params(cfg: RobotGwConfig) -> GateParams:
+    """The gate's parameters, once, from robot_gw's config and the cell spec inside it."""
+    cell = cfg.cell
+    return GateParams(
+        cycle_s=cell.cycle.cycle_s, ipoc_per_cycle=cell.cycle.ipoc_per_cycle, a_max=cell.limits.a_max,
+        rot_a_max=cell.limits.rot_a_max, max_age_cycles=cfg.max_age_cycles, max_step_mm=cfg.max_step_mm,
+        max_step_deg=cfg.max_step_deg, heartbeat_stale_s=cfg.heartbeat_stale_s,
+        require_ok=cfg.require_status_ok, holdon=robot_holds_on(cfg))
+
+
 def robot_holds_on(cfg: RobotGwConfig) -> bool:
     """Whether a late cycle repeats the last correction (HOLDON=1) instead of applying zero.
 
@@ -111,12 +122,7 @@ class RobotGateway:
         self.sock = sock
         self.publish = publish
         self.health = health
-        self.gate = Gate(
-            ipoc_per_cycle=cfg.ipoc_per_cycle, max_age_cycles=cfg.max_age_cycles,
-            max_step_mm=cfg.max_step_mm, max_step_deg=cfg.max_step_deg,
-            heartbeat_stale_s=cfg.heartbeat_stale_s, require_ok=cfg.require_status_ok,
-            ts=cfg.cycle_s, a_max=cfg.a_max, rot_a_max=cfg.rot_a_max, holdon=robot_holds_on(cfg),
-        )
+        self.gate = Gate(gate_params(cfg))
         self.approved: LatestBox[ApprovedCommand] = LatestBox()
         self.status: LatestBox[SafetyStatus] = LatestBox()
         self.epochs = EpochWatch()  # which supervisor run beats; a replaced one beating again holds

@@ -21,10 +21,13 @@ from core.params import MODEL_NAMES
 from hrc import plan, up
 from hrc.cli import build_parser
 from services.controller.config import ControllerConfig
+from services.controller.pipeline import ControllerCore
 from services.recorder.config import RecorderConfig
 from services.recorder.scene import scene_for
 from services.robot_gw.config import RobotGwConfig
+from services.robot_gw.shell import gate_params
 from services.safety_walls.config import SafetyConfig
+from services.safety_walls.supervisor import supervisor_params
 from services.sensor_gw.config import SensorGwConfig
 from tests.conftest import REPO
 from tests.test_deploy import MOUNTS, our_commands
@@ -45,15 +48,17 @@ def assert_agree(spec: CellSpec, cfgs: dict[str, object], folder: Path) -> None:
     """Each service holds this spec, and the values its code uses are the spec's."""
     for s in CELL_HOLDERS:
         assert cfgs[s].cell == spec, s  # type: ignore[attr-defined]
-    gw, sw, ctl = cfgs["robot_gw"], cfgs["safety_walls"], cfgs["controller"]
+    gw = gate_params(cfgs["robot_gw"])  # type: ignore[arg-type]
+    sw = supervisor_params(cfgs["safety_walls"])  # type: ignore[arg-type]
+    ctl = ControllerCore(cfgs["controller"])  # type: ignore[arg-type]
     cycle, limits = spec.cycle, spec.limits
-    assert gw.cycle_s == sw.ts == ctl.model.ts == cycle.cycle_s  # type: ignore[attr-defined]
-    assert gw.ipoc_per_cycle == sw.ipoc_per_cycle == cycle.ipoc_per_cycle  # type: ignore[attr-defined]
-    assert gw.a_max == sw.accel_cap == limits.a_max  # type: ignore[attr-defined]
-    assert gw.rot_a_max == sw.rot_accel_cap == limits.rot_a_max  # type: ignore[attr-defined]
-    assert sw.speed_cap == limits.speed and sw.horizon_cycles == limits.horizon_cycles  # type: ignore[attr-defined]
-    assert sw.payload == ctl.payload == spec.payload and spec.payload is not None  # type: ignore[attr-defined]
-    assert sw.mount == ctl.mount == spec.mount and sw.walls == spec.walls  # type: ignore[attr-defined]
+    assert gw.cycle_s == sw.cycle_s == ctl.config.model.ts == cycle.cycle_s
+    assert gw.ipoc_per_cycle == cycle.ipoc_per_cycle
+    assert gw.a_max == sw.a_max == limits.a_max
+    assert gw.rot_a_max == sw.rot_a_max == limits.rot_a_max
+    assert sw.speed == limits.speed and sw.horizon_cycles == limits.horizon_cycles
+    assert sw.payload == ctl.payload == spec.payload and spec.payload is not None
+    assert sw.mount == spec.mount and sw.walls == spec.walls
     scene, warning = scene_for(cfgs["recorder"].scene_from, folder / "recorder.yaml")  # type: ignore[attr-defined]
     assert warning == "" and scene.walls == spec.walls and scene.payload == spec.payload
     assert scene.mount_abc == spec.mount.abc
@@ -144,7 +149,7 @@ def test_the_moved_fields_are_exactly_the_spec_facts_each_service_used_to_hold()
 
 def test_a_spec_for_another_cell_is_refused(tmp_path: Path) -> None:
     path = folder_with(tmp_path, "robot_gw", {})
-    assert load_service(path, RobotGwConfig, "cell1").cycle_s == 0.004
+    assert load_service(path, RobotGwConfig, "cell1").cell.cycle.cycle_s == 0.004
     with pytest.raises(ConfigError, match=r"for cell 'cell1'.*--cell 'cell2'"):
         load_service(path, RobotGwConfig, "cell2")
 
@@ -185,7 +190,7 @@ def test_a_bad_spec_or_reference_is_refused_with_the_file_and_field(cell: dict, 
 
 def test_without_a_file_a_service_gets_the_spec_defaults_and_the_cycle_is_written_once() -> None:
     gw = load_service(None, RobotGwConfig)
-    assert gw.cell == CellSpec() and gw.cycle_s == CellSpec().cycle.cycle_s
+    assert gw.cell == CellSpec() and gw.cell.cycle.cycle_s == CellSpec().cycle.cycle_s
     with pytest.raises(ConfigError, match="no walls"):
         load_service(None, SafetyConfig)
     assert issubclass(RobotGwConfig, CellConfig) and not issubclass(SensorGwConfig, CellConfig)

@@ -20,7 +20,7 @@ from core.payload import PayloadParams
 from core.walls import WallAxis, WallParams
 from services.robot_gw.gate import SupervisorView as SupView
 from services.safety_walls.config import SafetyConfig
-from services.safety_walls.supervisor import SafetySupervisor
+from services.safety_walls.supervisor import SafetySupervisor, supervisor_params
 
 TS = 0.004
 STEP = 4
@@ -50,7 +50,7 @@ fault = st.tuples(
 @given(pushes=pushes, faults=st.lists(fault, min_size=1, max_size=50), start=st.floats(-0.03, 0.03))
 def test_no_sequence_of_inputs_makes_a_step_change_over_a_max_or_passes_the_outer_wall(
         pushes, faults, start) -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     gate = gate_with(ipoc_per_cycle=STEP, cycle_s=TS, max_step_mm=1.5)
     pos = [start, 0.0, 0.0]
     in_flight: list[tuple[int, ApprovedCommand]] = []  # (due cycle, approval)

@@ -276,8 +276,8 @@ def test_no_input_sequence_makes_a_step_change_over_a_max_or_an_unapproved_step(
 def test_default_config_is_valid_and_safe() -> None:
     cfg = from_mapping({}, RobotGwConfig)
     assert cfg.rsi_bind.startswith("127.0.0.1:")  # nothing on a network reaches it by default
-    assert cfg.max_step_mm >= 250.0 * cfg.cycle_s  # 250 mm/s hand-guiding fits, with a margin
-    assert cfg.max_step_mm <= 2 * 250.0 * cfg.cycle_s
+    assert cfg.max_step_mm >= 250.0 * cfg.cell.cycle.cycle_s  # 250 mm/s hand-guiding fits, with a margin
+    assert cfg.max_step_mm <= 2 * 250.0 * cfg.cell.cycle.cycle_s
 
 
 @pytest.mark.parametrize(("data", "where"), [

@@ -31,7 +31,7 @@ from core.units import DEG_PER_RAD, MM_PER_M
 from core.walls import WallAxis, WallParams
 from services.robot_gw.gate import SupervisorView
 from services.safety_walls.config import SafetyConfig
-from services.safety_walls.supervisor import SafetySupervisor
+from services.safety_walls.supervisor import SafetySupervisor, supervisor_params
 
 TS = 0.004
 STEP = 4  # IPOC per cycle
@@ -39,7 +39,8 @@ BOX = WallAxis(lo=-0.02, hi=0.02, margin=0.01, h=0.002)  # a small box: the wall
 ROT = WallAxis(lo=-0.3, hi=0.3, margin=0.1, h=0.02)
 WALLS = WallParams(position=(BOX, BOX, BOX), orientation=(ROT, ROT, ROT), centre_abc=(0.0, 0.0, 0.0))
 CONFIG = SafetyConfig(cell=CellSpec(walls=WALLS, payload=PayloadParams(mass=0.0, com=(0.0, 0.0, 0.0))))
-LIM = CONFIG.accel_cap * TS * TS  # m: the largest change of a step
+LIMITS = CONFIG.cell.limits
+LIM = LIMITS.a_max * TS * TS  # m: the largest change of a step
 OUTER_HI = BOX.hi + BOX.margin
 OUTER_LO = BOX.lo - BOX.margin
 EPS = 1e-9
@@ -78,8 +79,8 @@ def wrench(k: int) -> Wrench:
 
 def run(events: list[Cycle]) -> None:
     gate = gate_with(ipoc_per_cycle=STEP, max_age_cycles=4, max_step_mm=1.5, max_step_deg=0.25,
-                heartbeat_stale_s=0.1, cycle_s=TS, a_max=CONFIG.accel_cap, rot_a_max=CONFIG.rot_accel_cap)
-    sup = SafetySupervisor(CONFIG)
+                     heartbeat_stale_s=0.1, cycle_s=TS, a_max=LIMITS.a_max, rot_a_max=LIMITS.rot_a_max)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     epoch, seq = 1000, 0
     pos = [0.0, 0.0, 0.0]
     executed_sum = [0.0, 0.0, 0.0]
@@ -90,7 +91,7 @@ def run(events: list[Cycle]) -> None:
     for k, ev in enumerate(events):
         ipoc = 100 + STEP * k
         if ev.restart:
-            sup = SafetySupervisor(CONFIG)  # a new process: nothing remembered
+            sup = SafetySupervisor(supervisor_params(CONFIG))  # a new process: nothing remembered
             epoch = (epoch * 7919) % 100_003 + 1  # a new run's epoch: any number, larger or not
             seq = 0
         if ev.packet_lost:
@@ -110,8 +111,8 @@ def run(events: list[Cycle]) -> None:
             v = sup.evaluate(cmd, state, 0, w, 0)
             seq += 1
             fresh = ApprovedCommand(seq=seq, stamp_ns=k, ipoc=ipoc, delta=v.delta, epoch=epoch,
-                                    plan=v.plan, last_ipoc=ipoc + STEP * len(v.plan), a_max=CONFIG.accel_cap,
-                                    rot_a_max=CONFIG.rot_accel_cap, wall_gain=v.wall_gain)
+                                    plan=v.plan, last_ipoc=ipoc + STEP * len(v.plan), a_max=LIMITS.a_max,
+                                    rot_a_max=LIMITS.rot_a_max, wall_gain=v.wall_gain)
             delivered: ApprovedCommand | None
             if ev.approval == "ok":
                 delivered = fresh

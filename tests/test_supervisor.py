@@ -13,7 +13,7 @@ from common.messages import ZERO6, ForceSample, MotionCommand, RobotState, Wrenc
 from core.payload import PayloadParams
 from core.walls import WallAxis, WallParams
 from services.safety_walls.config import SafetyConfig
-from services.safety_walls.supervisor import SafetySupervisor
+from services.safety_walls.supervisor import SafetySupervisor, supervisor_params
 
 MS = 1_000_000
 TS = 0.004
@@ -21,7 +21,7 @@ BOX = WallAxis(lo=-0.2, hi=0.2, margin=0.05, h=0.01)
 ROT = WallAxis(lo=-0.3, hi=0.3, margin=0.1, h=0.02)
 WALLS = WallParams(position=(BOX, BOX, BOX), orientation=(ROT, ROT, ROT), centre_abc=(0.0, 0.0, 0.0))
 CONFIG = SafetyConfig(cell=CellSpec(walls=WALLS, payload=PayloadParams(mass=0.0, com=(0.0, 0.0, 0.0))))
-A = CONFIG.accel_cap * TS * TS  # m: largest change of a step
+A = CONFIG.cell.limits.a_max * TS * TS  # m: largest change of a step
 
 
 def state(ipoc: int = 100, pose: tuple = ZERO6, last_step: tuple = ZERO6) -> RobotState:
@@ -41,7 +41,7 @@ def fresh(sup: SafetySupervisor, c: MotionCommand, s: RobotState | None = None, 
 
 
 def test_small_step_inside_passes_unchanged() -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     d = (1e-5, 0.0, 0.0, 0.0, 0.0, 0.0)  # 2.5 mm/s, well under every cap
     v = fresh(sup, cmd(d))
     assert v.approved and v.delta == d and not v.scaled
@@ -49,7 +49,7 @@ def test_small_step_inside_passes_unchanged() -> None:
 
 
 def test_speed_cap_scales_translation_to_250_mm_s() -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     moving = state(pose=ZERO6, last_step=(0.25 * TS, 0, 0, 0, 0, 0))  # already at the cap
     v = fresh(sup, cmd((0.004, 0.0, 0.0, 0.0, 0.0, 0.0)), s=moving)  # 1 m/s asked
     assert v.approved and v.scaled
@@ -57,14 +57,14 @@ def test_speed_cap_scales_translation_to_250_mm_s() -> None:
 
 
 def test_acceleration_cap_ramps_from_rest() -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     v = fresh(sup, cmd((0.0008, 0.0, 0.0, 0.0, 0.0, 0.0)))
-    assert math.isclose(v.delta[0], CONFIG.accel_cap * TS * TS, rel_tol=1e-9)
+    assert math.isclose(v.delta[0], CONFIG.cell.limits.a_max * TS * TS, rel_tol=1e-9)
 
 
 def test_the_ramp_starts_from_what_robot_gw_commanded_not_from_the_last_approval() -> None:
     """A restarted controller, a late pipeline: the state says what the robot was last told to do."""
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     fast = (0.0008, 0.0, 0.0, 0.0, 0.0, 0.0)
     sup.last_delta = fast
     v = fresh(sup, cmd(fast, ipoc=400), s=state(ipoc=400))  # robot_gw braked to rest meanwhile
@@ -76,7 +76,7 @@ def test_the_ramp_starts_from_what_robot_gw_commanded_not_from_the_last_approval
 @settings(deadline=None)
 @given(prev=st.floats(0.0, 0.001), req=st.floats(-0.001, 0.001))
 def test_speeding_up_and_slowing_down_are_both_ramped(prev: float, req: float) -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     v = fresh(sup, cmd((req, 0.0, 0.0, 0.0, 0.0, 0.0), ipoc=100),
               s=state(ipoc=100, last_step=(prev, 0.0, 0.0, 0.0, 0.0, 0.0)))
     assert abs(v.delta[0] - prev) <= A * (1 + 1e-9)  # never a step change over a_max ts^2
@@ -84,7 +84,7 @@ def test_speeding_up_and_slowing_down_are_both_ramped(prev: float, req: float) -
     assert lo - 1e-15 <= v.delta[0] <= hi + 1e-15  # between what was and what is asked
     if abs(req - prev) <= A:
         assert v.delta[0] == req
-    assert len(v.plan) == CONFIG.horizon_cycles - 1 and all(p == v.delta for p in v.plan)
+    assert len(v.plan) == CONFIG.cell.limits.horizon_cycles - 1 and all(p == v.delta for p in v.plan)
 
 
 def test_approaching_the_outer_wall_at_full_speed_brakes_to_rest_at_the_wall() -> None:
@@ -92,8 +92,8 @@ def test_approaching_the_outer_wall_at_full_speed_brakes_to_rest_at_the_wall() -
     (large h) leaves the stop to the horizon's braking check."""
     weak = WallAxis(lo=-0.2, hi=0.2, margin=0.05, h=1.0)
     walls = WallParams(position=(weak, BOX, BOX), orientation=(ROT, ROT, ROT))
-    sup = SafetySupervisor(
-        msgspec.structs.replace(CONFIG, cell=msgspec.structs.replace(CONFIG.cell, walls=walls)))
+    sup = SafetySupervisor(supervisor_params(
+        msgspec.structs.replace(CONFIG, cell=msgspec.structs.replace(CONFIG.cell, walls=walls))))
     pose = [0.15, 0, 0, 0, 0, 0]
     total = [0.0] * 6
     last = (0.25 * TS, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -120,7 +120,7 @@ def test_approaching_the_outer_wall_at_full_speed_brakes_to_rest_at_the_wall() -
 
 @given(x=st.floats(-1e3, 1e3), bad=st.sampled_from([math.nan, math.inf, -math.inf]), i=st.integers(0, 5))
 def test_non_finite_command_is_held_and_latches(x: float, bad: float, i: int) -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     d = [x * 1e-6] * 6
     d[i] = bad
     v = fresh(sup, cmd(tuple(d)))
@@ -132,7 +132,7 @@ def test_non_finite_command_is_held_and_latches(x: float, bad: float, i: int) ->
 
 
 def test_stale_inputs_hold() -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     d = (1e-5, 0.0, 0.0, 0.0, 0.0, 0.0)
     assert not sup.evaluate(cmd(d), state(), 50 * MS, wrench(), 1 * MS).approved
     assert not sup.evaluate(cmd(d), state(), 1 * MS, wrench(), 50 * MS).approved
@@ -142,12 +142,12 @@ def test_stale_inputs_hold() -> None:
 
 
 def test_command_for_an_old_state_is_held() -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     assert not fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0), ipoc=100), s=state(ipoc=200)).approved
 
 
 def test_invalid_wrench_holds_and_a_long_run_latches() -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     bad = wrench(valid=False)
     assert not fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0)), w=bad).approved
     for _ in range(CONFIG.invalid_wrench_latch):
@@ -157,7 +157,7 @@ def test_invalid_wrench_holds_and_a_long_run_latches() -> None:
 
 def test_one_overloaded_record_among_earlier_ones_latches_when_it_arrives() -> None:
     """The attack: a 1 ms, 1030 N overload between two cycles, never the newest sample of a cycle."""
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     spike = ForceSample(11, 11, (1030.0, 0.0, 0.0), (0.0, 0.0, 0.0), True, 0, 11 * MS)
     calm = [ForceSample(k, k, (20.0 + 0.01 * k, 0.0, 0.0), (0.0, 0.0, 0.0), True, 0, k * MS)
             for k in range(10)]
@@ -170,7 +170,7 @@ def test_one_overloaded_record_among_earlier_ones_latches_when_it_arrives() -> N
 
 
 def test_frozen_sensor_data_holds_until_it_moves_again() -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     frozen = [ForceSample(k, k, (20.0, 0.0, 0.0), (0.0, 0.0, 0.0), True, 0, k * MS) for k in range(60)]
     sup.observe_wrench(msgspec.structs.replace(wrench(), earlier=tuple(frozen)), ZERO6)
     v = fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0)))
@@ -182,7 +182,7 @@ def test_frozen_sensor_data_holds_until_it_moves_again() -> None:
 
 
 def test_external_force_over_limit_latches() -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     assert not fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0)), w=wrench(fx=400.0)).approved
     assert sup.latched
 
@@ -191,7 +191,7 @@ def test_payload_weight_is_not_an_external_force() -> None:
     # 40 kg hanging on the sensor reads -392 N along z (it pulls down); compensated, only the push is left.
     payload = PayloadParams(mass=40.0, com=(0.0, 0.0, 0.0))
     loaded = msgspec.structs.replace(CONFIG.cell, payload=payload)
-    sup = SafetySupervisor(msgspec.structs.replace(CONFIG, cell=loaded))
+    sup = SafetySupervisor(supervisor_params(msgspec.structs.replace(CONFIG, cell=loaded)))
     w = Wrench(seq=1, stamp_ns=1, force=(20.0, 0.0, -40.0 * 9.80665), torque=(0.0, 0.0, 0.0), valid=True)
     assert fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0)), w=w).approved
     assert not sup.latched
@@ -204,7 +204,7 @@ steps = st.lists(st.tuples(*[st.floats(-0.01, 0.01)] * 6), min_size=1, max_size=
 @given(steps=steps)
 def test_executed_steps_never_pass_the_outer_wall_nor_the_caps_nor_the_ramp(steps: list) -> None:
     """Any command stream, executed exactly (relative mode), stays within the outer walls."""
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     pose = [0.0] * 6
     total = [0.0] * 6
     last = ZERO6
@@ -215,8 +215,8 @@ def test_executed_steps_never_pass_the_outer_wall_nor_the_caps_nor_the_ramp(step
         v = sup.evaluate(cmd(d, ipoc), s, 1 * MS, wrench(), 1 * MS)
         tn = math.sqrt(sum(x * x for x in v.delta[:3]))
         rn = math.sqrt(sum(x * x for x in v.delta[3:]))
-        assert tn <= CONFIG.speed_cap * TS + 1e-12
-        assert rn <= CONFIG.rot_speed_cap * TS + 1e-12
+        assert tn <= CONFIG.cell.limits.speed * TS + 1e-12
+        assert rn <= CONFIG.cell.limits.rot_speed * TS + 1e-12
         assert math.dist(v.delta[:3], last[:3]) <= A * (1 + 1e-9) + 1e-15
         for i in range(6):
             pose[i] += v.delta[i]
@@ -227,7 +227,7 @@ def test_executed_steps_never_pass_the_outer_wall_nor_the_caps_nor_the_ramp(step
 
 
 def test_refuses_to_arm_beyond_the_outer_wall() -> None:
-    sup = SafetySupervisor(CONFIG)
+    sup = SafetySupervisor(supervisor_params(CONFIG))
     outside = (0.3, 0.0, 0.0, 0.0, 0.0, 0.0)  # x beyond hi + margin = 0.25
     v = sup.evaluate(cmd((-1e-5, 0, 0, 0, 0, 0)), state(pose=outside), 1 * MS, wrench(), 1 * MS)
     assert not v.approved and v.zones[0] == Zone.BEYOND

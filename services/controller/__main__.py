@@ -29,7 +29,7 @@ def main(conf: Launch[ControllerConfig]) -> int:
         svc.announce()
         rt = svc.enter_cycle()
         svc.log("info", "started", model=config.model.model, epoch=shell.epoch,
-                payload_mass=config.payload.mass, scheduling=rt, derived=config.derived())
+                payload_mass=shell.core.payload.mass, scheduling=rt, derived=config.derived())
         while not svc.wait(1.0):
             svc.keep_realtime()  # threads Zenoh started since
         svc.log("info", "stopping", commands=shell.seq)

@@ -14,9 +14,8 @@ from typing import Annotated, Any, ClassVar
 import msgspec
 
 from common.cell import CellConfig, CellSpec
-from common.config import ConfigError, SensorMount
+from common.config import ConfigError
 from core.params import ModelParams, ModelSettings, cell_preset
-from core.payload import PayloadParams
 
 
 def _d(text: str, **bounds: Any) -> msgspec.Meta:
@@ -89,14 +88,3 @@ class ControllerConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_o
         same = rot[0] == rot[1] == rot[2]
         axes = msgspec.to_builtins(rot[0]) if same else [msgspec.to_builtins(a) for a in rot]
         return {"ts": self.model.ts, "rotational_axes": axes}
-
-    # -- from the cell spec (cell.yaml): the names the controller's code uses ------------------
-    @property
-    def payload(self) -> PayloadParams:
-        """The load on the sensor (cell spec: payload)."""
-        return self.cell.payload  # type: ignore[return-value]
-
-    @property
-    def mount(self) -> SensorMount:
-        """The sensor mount (cell spec: mount)."""
-        return self.cell.mount

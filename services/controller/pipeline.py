@@ -25,7 +25,7 @@ from collections import deque
 from common.messages import RobotState, Vec6, Wrench
 from core.admittance import AdmittanceModel, StepOut, make_model
 from core.frames import abc_to_matrix
-from core.payload import external_wrench, wrench_of_payload
+from core.payload import PayloadParams, external_wrench, wrench_of_payload
 from core.sensorcheck import ForceLimits, Liveness, first_over_limit
 from core.units import NS_PER_S
 from services.controller.config import ControllerConfig
@@ -42,8 +42,11 @@ class ControllerCore:
 
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config
+        if config.cell.payload is None:  # ControllerConfig refuses this already; the rule says so too
+            raise ValueError("the controller needs the cell spec's payload")
+        self.payload: PayloadParams = config.cell.payload
         self.model: AdmittanceModel = make_model(config.model)
-        self._mount = abc_to_matrix(config.mount.abc)
+        self._mount = abc_to_matrix(config.cell.mount.abc)
         self._mask = tuple(1.0 if on else 0.0 for on in config.axes_enabled)
         self.no_force_cycles = 0
         self.followed = 0  # axis-cycles where the model was set to what the robot executed
@@ -64,7 +67,7 @@ class ControllerCore:
         if pose is None or self.overload:
             return
         r = abc_to_matrix(pose[3:6]) @ self._mount
-        load_f, load_t = wrench_of_payload(r, self.config.payload)
+        load_f, load_t = wrench_of_payload(r, self.payload)
         self.overload = first_over_limit(samples, load_f, load_t, self.limits)
 
     def follow(self, state: RobotState, wrench: Vec6 = NO_FORCE) -> int:
@@ -116,7 +119,7 @@ class ControllerCore:
             self.frozen_cycles += 1
             return None
         r_base_sensor = abc_to_matrix(state.pose[3:6]) @ self._mount
-        f, t = external_wrench(wrench.force, wrench.torque, r_base_sensor, self.config.payload)
+        f, t = external_wrench(wrench.force, wrench.torque, r_base_sensor, self.payload)
         out = (float(f[0]), float(f[1]), float(f[2]), float(t[0]), float(t[1]), float(t[2]))
         if not all(math.isfinite(v) for v in out):
             return None

@@ -52,7 +52,8 @@ def main(conf: Launch[RobotGwConfig]) -> int:
         host, port = sock.getsockname()
         svc.log("info", "ready", rsi_bind=f"{host}:{port}", sen_type=encoder.sen_type,
                 correction_tag=encoder.correction_tag,
-                cycle_s=cfg.cycle_s, ipoc_per_cycle=cfg.ipoc_per_cycle, wait_budget=cfg.wait_budget,
+                cycle_s=cfg.cell.cycle.cycle_s, ipoc_per_cycle=cfg.cell.cycle.ipoc_per_cycle,
+                wait_budget=cfg.wait_budget,
                 max_age_cycles=cfg.max_age_cycles,
                 max_step_mm=cfg.max_step_mm, max_step_deg=cfg.max_step_deg, scheduling=rt)
         loop(gw, sock, svc.stopper, svc.keep_realtime)

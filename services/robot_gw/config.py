@@ -100,24 +100,3 @@ class RobotGwConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_only
         ge=1, le=100000)] = 250
     latency_window: Annotated[int, _d(
         "Reply latency samples kept for the health percentiles.", ge=100, le=1000000)] = 5000
-
-    # -- from the cell spec (cell.yaml): the names the gateway's code uses ---------------------
-    @property
-    def cycle_s(self) -> float:
-        """RSI cycle, s (cell spec: cycle.cycle_s)."""
-        return self.cell.cycle.cycle_s
-
-    @property
-    def ipoc_per_cycle(self) -> int:
-        """IPOC units per cycle (cell spec: cycle.ipoc_per_cycle)."""
-        return self.cell.cycle.ipoc_per_cycle
-
-    @property
-    def a_max(self) -> float:
-        """The braking ramp, m/s^2 (cell spec: limits.a_max); an approval computed with another is refused."""
-        return self.cell.limits.a_max
-
-    @property
-    def rot_a_max(self) -> float:
-        """The same for rotation, rad/s^2 (cell spec: limits.rot_a_max)."""
-        return self.cell.limits.rot_a_max

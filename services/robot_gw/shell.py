@@ -128,14 +128,15 @@ class RobotGateway:
         self.epochs = EpochWatch()  # which supervisor run beats; a replaced one beating again holds
         self.arrived = threading.Event()
         self.supervisor_present = False
-        self.budget_ns = int(cfg.wait_budget * cfg.cycle_s * NS_PER_S)
+        self.budget_ns = int(cfg.wait_budget * cfg.cell.cycle.cycle_s * NS_PER_S)
         self.seq = 0
         self.last_packet_mono: float | None = None  # when the robot's last packet was read
         # Packet intake (intake.py): source filter, contained parse, fault counters, the IPOC clock.
         self.intake = Intake(cfg.robot_ip, cfg.max_packet_bytes, note=self._note)
-        self.ipocs = IpocClock(cfg.ipoc_per_cycle)
+        self.ipocs = IpocClock(cfg.cell.cycle.ipoc_per_cycle)
         # the cycle check (common.cyclecheck): hold until the IPOC stream matches the cell spec
-        self.cycle = CycleGuard(health.service, cfg.cycle_s, cfg.ipoc_per_cycle, report_to(health, log=log))
+        self.cycle = CycleGuard(health.service, cfg.cell.cycle.cycle_s, cfg.cell.cycle.ipoc_per_cycle,
+                                report_to(health, log=log))
         health.zero(*COUNTERS)
         self.c = health.counters  # the cycle counts straight into the health answer
         n = cfg.latency_window

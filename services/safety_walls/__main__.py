@@ -26,7 +26,7 @@ def main(conf: Launch[SafetyConfig]) -> int:
         svc.announce()
         rt = svc.enter_cycle()
         svc.log("info", "started", epoch=shell.epoch, latched=shell.sup.latched,
-                speed_cap=config.speed_cap, walls=str(config.walls), scheduling=rt)
+                speed=config.cell.limits.speed, walls=str(config.cell.walls), scheduling=rt)
         shell.run()
         svc.log("info", "stopping", approved=shell.sup.approved, vetoed=shell.sup.vetoed)
     return EXIT_OK

@@ -12,9 +12,6 @@ from typing import Annotated, Any, ClassVar
 import msgspec
 
 from common.cell import CellConfig
-from common.config import SensorMount
-from core.payload import PayloadParams
-from core.walls import WallParams
 
 
 def _d(text: str, **bounds: Any) -> msgspec.Meta:
@@ -67,54 +64,3 @@ class SafetyConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_only=
         if missing:
             raise ValueError(f"the cell spec has no {' and no '.join(missing)}: safety_walls refuses to "
                              "guard a workspace or a load it does not know")
-
-    # -- from the cell spec (cell.yaml): the names the supervisor's code uses ------------------
-    @property
-    def walls(self) -> WallParams:
-        """The cell's virtual walls (eq. 11-12; cell spec: walls)."""
-        return self.cell.walls  # type: ignore[return-value]
-
-    @property
-    def payload(self) -> PayloadParams:
-        """The load on the sensor, for the external-force limit (cell spec: payload)."""
-        return self.cell.payload  # type: ignore[return-value]
-
-    @property
-    def mount(self) -> SensorMount:
-        """The sensor mount (cell spec: mount)."""
-        return self.cell.mount
-
-    @property
-    def ts(self) -> float:
-        """The RSI cycle, s (cell spec: cycle.cycle_s)."""
-        return self.cell.cycle.cycle_s
-
-    @property
-    def ipoc_per_cycle(self) -> int:
-        """IPOC units per cycle (cell spec: cycle.ipoc_per_cycle)."""
-        return self.cell.cycle.ipoc_per_cycle
-
-    @property
-    def speed_cap(self) -> float:
-        """TCP hand-guiding speed, m/s (cell spec: limits.speed)."""
-        return self.cell.limits.speed
-
-    @property
-    def rot_speed_cap(self) -> float:
-        """Rotation speed about any axis, rad/s (cell spec: limits.rot_speed)."""
-        return self.cell.limits.rot_speed
-
-    @property
-    def accel_cap(self) -> float:
-        """The cell's a_max, m/s^2 (cell spec: limits.a_max); robot_gw's is the same by construction."""
-        return self.cell.limits.a_max
-
-    @property
-    def rot_accel_cap(self) -> float:
-        """The same for rotation, rad/s^2 (cell spec: limits.rot_a_max)."""
-        return self.cell.limits.rot_a_max
-
-    @property
-    def horizon_cycles(self) -> int:
-        """Cycles an approval covers (cell spec: limits.horizon_cycles)."""
-        return self.cell.limits.horizon_cycles

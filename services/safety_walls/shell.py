@@ -31,7 +31,7 @@ from common.messages import (
 from common.runner import Service
 from core.units import NS_PER_S
 from services.safety_walls.config import SafetyConfig
-from services.safety_walls.supervisor import SafetySupervisor
+from services.safety_walls.supervisor import SafetySupervisor, supervisor_params
 
 COUNTERS = ("approved", "vetoed", "scaled", "malformed", "resets", "latched")
 
@@ -44,10 +44,10 @@ class SafetyShell:
         self.keys = keys = svc.keys
         self.log = svc.log
         self.config = config
-        self.sup = SafetySupervisor(config)
+        self.sup = SafetySupervisor(supervisor_params(config))
         self.lock = threading.Lock()  # callbacks may run on several Zenoh threads
         self.epoch = new_epoch()  # this run's identity (not a time: clocks step)
-        self.ipoc_per_cycle = config.ipoc_per_cycle  # the cell spec's
+        self.ipoc_per_cycle = config.cell.cycle.ipoc_per_cycle  # the cell spec's
         self.seq = 0
         self.status_seq = 0
         self.state_box: LatestBox[RobotState] = LatestBox()
@@ -58,7 +58,7 @@ class SafetyShell:
         self.health.zero(*COUNTERS)
         self.health.extra = self._refresh_health
         # the cycle check (common.cyclecheck): hold until the robot states' cycle matches the cell spec
-        self.cycle = CycleGuard(svc.name, config.ts, config.ipoc_per_cycle,
+        self.cycle = CycleGuard(svc.name, config.cell.cycle.cycle_s, config.cell.cycle.ipoc_per_cycle,
                                 report_to(self.health, log=svc.log))  # health and log/safety_walls
         self._dec_state = decoder(RobotState)
         self._dec_wrench = decoder(Wrench)
@@ -119,8 +119,8 @@ class SafetyShell:
                 state_recv_ns=cmd.state_recv_ns,
                 plan=verdict.plan,
                 last_ipoc=cmd.ipoc + len(verdict.plan) * self.ipoc_per_cycle,
-                a_max=self.config.accel_cap,
-                rot_a_max=self.config.rot_accel_cap,
+                a_max=self.sup.params.a_max,
+                rot_a_max=self.sup.params.rot_a_max,
                 wall_gain=verdict.wall_gain,
             )
             self.last_reasons = verdict.reasons

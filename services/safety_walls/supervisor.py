@@ -28,16 +28,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import msgspec
 import numpy as np
 
+from common.config import SensorMount
 from common.messages import ONE6, ZERO6, MotionCommand, RobotState, Vec6, Wrench, Zone
 from core.frames import abc_to_matrix
 from core.horizon import plan_within
 from core.limits import brake3, norm3, ramp3, step_change
-from core.payload import external_wrench, wrench_of_payload
+from core.payload import PayloadParams, external_wrench, wrench_of_payload
 from core.sensorcheck import ForceLimits, Liveness, first_over_limit
 from core.units import NS_PER_S
-from core.walls import orientation_coordinates, wall_steps
+from core.walls import WallParams, orientation_coordinates, wall_steps
 from core.walls import zones as wall_zones
 from services.safety_walls.config import SafetyConfig
 
@@ -84,11 +86,55 @@ def _gain(walled: float, asked: float) -> float:
     return min(1.0, max(0.0, walled / asked))
 
 
+class SupervisorParams(msgspec.Struct, frozen=True, kw_only=True):
+    """What the supervisor's rule reads, built once at start from its config and the cell spec
+    (:func:`supervisor_params`): one name per quantity, the cell spec's."""
+
+    walls: WallParams  # eq. 11-12 (cell spec: walls)
+    payload: PayloadParams  # the load on the sensor, for the external-force limit (cell spec)
+    mount: SensorMount  # the sensor's orientation on the flange (cell spec)
+    cycle_s: float  # the RSI cycle, s (cell spec: cycle.cycle_s)
+    speed: float  # TCP hand-guiding speed, m/s (cell spec: limits.speed)
+    rot_speed: float  # rad/s (limits.rot_speed)
+    a_max: float  # the braking ramp, m/s^2 (limits.a_max); robot_gw refuses another
+    rot_a_max: float  # rad/s^2 (limits.rot_a_max)
+    horizon_cycles: int  # cycles an approval covers (limits.horizon_cycles)
+    force_limit: float  # N, external, after payload compensation: latch above
+    torque_limit: float  # N m, external
+    raw_force_limit: float  # N, the raw reading
+    invalid_wrench_latch: int  # consecutive invalid records that latch
+    frozen_after_s: float  # a reading unchanged this long is a frozen sensor: hold
+    frozen_tolerance: float  # N, N m: the room for a sensor that filters hard
+    state_timeout: float  # s: an older RobotState holds
+    wrench_timeout: float  # s: an older wrench holds
+    max_command_lag: int  # IPOC units a command may lag the newest state
+    resync_tolerance: float  # m: commanded sum vs measured pose before the reference resyncs
+    rot_resync_tolerance: float  # rad
+    start_latched: bool  # True: the first motion needs an explicit reset
+
+
+def supervisor_params(cfg: SafetyConfig) -> SupervisorParams:
+    """The supervisor's parameters, once, from safety_walls' config and the cell spec inside it."""
+    cell = cfg.cell
+    if cell.walls is None or cell.payload is None:
+        raise ValueError("the supervisor needs the cell spec's walls and payload")
+    return SupervisorParams(
+        walls=cell.walls, payload=cell.payload, mount=cell.mount, cycle_s=cell.cycle.cycle_s,
+        speed=cell.limits.speed, rot_speed=cell.limits.rot_speed, a_max=cell.limits.a_max,
+        rot_a_max=cell.limits.rot_a_max, horizon_cycles=cell.limits.horizon_cycles,
+        force_limit=cfg.force_limit, torque_limit=cfg.torque_limit, raw_force_limit=cfg.raw_force_limit,
+        invalid_wrench_latch=cfg.invalid_wrench_latch, frozen_after_s=cfg.frozen_after_s,
+        frozen_tolerance=cfg.frozen_tolerance, state_timeout=cfg.state_timeout,
+        wrench_timeout=cfg.wrench_timeout, max_command_lag=cfg.max_command_lag,
+        resync_tolerance=cfg.resync_tolerance, rot_resync_tolerance=cfg.rot_resync_tolerance,
+        start_latched=cfg.start_latched)
+
+
 @dataclass
 class SafetySupervisor:
     """Stateful veto logic: latch, previous step, counters. One instance per supervisor process."""
 
-    config: SafetyConfig
+    params: SupervisorParams
     latched: bool = False
     latch_reason: str = ""
     last_delta: Vec6 = ZERO6  # the last approved step
@@ -104,7 +150,7 @@ class SafetySupervisor:
     limits: ForceLimits = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        c = self.config
+        c = self.params
         self.latched = c.start_latched
         self.latch_reason = "started latched" if self.latched else ""
         self._mount = abc_to_matrix(c.mount.abc)
@@ -153,13 +199,13 @@ class SafetySupervisor:
                 self.invalid_wrench_run = 0
             else:
                 self.invalid_wrench_run += 1
-                if self.invalid_wrench_run >= self.config.invalid_wrench_latch:
+                if self.invalid_wrench_run >= self.params.invalid_wrench_latch:
                     self.latch(f"{self.invalid_wrench_run} invalid wrench samples in a row")
             live.observe(s)
         if pose is None or not _finite(pose):
             return
         self.samples_checked += len(samples)
-        load_f, load_t = wrench_of_payload(abc_to_matrix(pose[3:6]) @ self._mount, self.config.payload)
+        load_f, load_t = wrench_of_payload(abc_to_matrix(pose[3:6]) @ self._mount, self.params.payload)
         why = first_over_limit(samples, load_f, load_t, self.limits)
         if why:
             self.latch(why)
@@ -169,18 +215,18 @@ class SafetySupervisor:
         if not (wrench.valid and _finite(wrench.force) and _finite(wrench.torque)):
             return "wrench invalid"
         raw = math.sqrt(sum(f * f for f in wrench.force))
-        if raw > self.config.raw_force_limit:
-            self.latch(f"raw force {raw:.0f} N over {self.config.raw_force_limit:.0f} N")
+        if raw > self.params.raw_force_limit:
+            self.latch(f"raw force {raw:.0f} N over {self.params.raw_force_limit:.0f} N")
             return "raw force over limit"
         r_base_sensor = abc_to_matrix(pose[3:6]) @ self._mount
-        f_ext, t_ext = external_wrench(wrench.force, wrench.torque, r_base_sensor, self.config.payload)
+        f_ext, t_ext = external_wrench(wrench.force, wrench.torque, r_base_sensor, self.params.payload)
         fn = math.sqrt(sum(f * f for f in f_ext))
         tn = math.sqrt(sum(t * t for t in t_ext))
-        if fn > self.config.force_limit:
-            self.latch(f"external force {fn:.0f} N over {self.config.force_limit:.0f} N")
+        if fn > self.params.force_limit:
+            self.latch(f"external force {fn:.0f} N over {self.params.force_limit:.0f} N")
             return "external force over limit"
-        if tn > self.config.torque_limit:
-            self.latch(f"external torque {tn:.0f} N m over {self.config.torque_limit:.0f} N m")
+        if tn > self.params.torque_limit:
+            self.latch(f"external torque {tn:.0f} N m over {self.params.torque_limit:.0f} N m")
             return "external torque over limit"
         return ""
 
@@ -193,7 +239,7 @@ class SafetySupervisor:
         wrench_age_ns: int,
     ) -> Verdict:
         """The step robot_gw may execute for ``cmd`` given the newest inputs and their ages."""
-        c = self.config
+        c = self.params
         if not (_finite(cmd.delta) and _finite(cmd.velocity)):
             self.latch("non-finite command")
             return self._hold("non-finite command")
@@ -214,11 +260,11 @@ class SafetySupervisor:
         if why:
             return self._hold(why)
 
-        ts = c.ts
-        lim_t = step_change(c.accel_cap, ts)
-        lim_r = step_change(c.rot_accel_cap, ts)
-        t, s1 = _scale_to_norm(cmd.delta[0:3], c.speed_cap * ts)
-        r, s2 = _scale_to_norm(cmd.delta[3:6], c.rot_speed_cap * ts)
+        ts = c.cycle_s
+        lim_t = step_change(c.a_max, ts)
+        lim_r = step_change(c.rot_a_max, ts)
+        t, s1 = _scale_to_norm(cmd.delta[0:3], c.speed * ts)
+        r, s2 = _scale_to_norm(cmd.delta[3:6], c.rot_speed * ts)
         scaled = s1 or s2
         step = (*t, *r)
 
@@ -251,7 +297,7 @@ class SafetySupervisor:
         tn = norm3(out[0:3])
         rn = norm3(out[3:6])
         eps = 1e-12
-        bad = not _finite(out) or tn > c.speed_cap * ts + eps or rn > c.rot_speed_cap * ts + eps
+        bad = not _finite(out) or tn > c.speed * ts + eps or rn > c.rot_speed * ts + eps
         bad = bad or _dist3(out[0:3], e[0:3]) > lim_t * (1 + 1e-9) + eps
         bad = bad or _dist3(out[3:6], e[3:6]) > lim_r * (1 + 1e-9) + eps
         if bad:
@@ -270,7 +316,7 @@ class SafetySupervisor:
         (RobotState.commanded); it snaps back to the measured pose when the two drift apart by more
         than the resync tolerance (a restarted robot_gw, a robot moved by other means).
         """
-        c = self.config
+        c = self.params
         cm = state.commanded if len(state.commanded) == 6 and _finite(state.commanded) else ZERO6
         anchor = self.anchor
         if anchor is not None:
@@ -288,7 +334,7 @@ class SafetySupervisor:
     def _horizon(self, ref: list[float], e: Vec6, ramped: Vec6, lim_t: float,
                  lim_r: float) -> tuple[Vec6, tuple[Vec6, ...], bool]:
         """(step, plan, braking): the longest horizon the walls allow with braking at its end."""
-        c = self.config
+        c = self.params
         pos = (ref[0], ref[1], ref[2])
         rot = (ref[3], ref[4], ref[5])
         mt, mr = MARGIN_RAMPS * lim_t, MARGIN_RAMPS * lim_r

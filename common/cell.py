@@ -15,7 +15,7 @@ from typing import Annotated, Any, ClassVar, TypeVar
 
 import msgspec
 
-from common.config import ConfigError, SensorMount, from_mapping, load, read_mapping
+from common.config import ConfigError, SensorMount, from_mapping, load, read_mapping, refuse_retired
 from common.messages import DEFAULT_CELL
 from core.limits import A_MAX_MPS2, HORIZON_CYCLES, ROT_A_MAX_RADPS2
 from core.payload import PayloadParams
@@ -137,6 +137,7 @@ def load_service(path: str | Path | None, kind: type[T], cell_name: str | None =
             if (not rest and head in data) or (rest and isinstance(sub, dict) and rest in sub):
                 raise ConfigError(f"{source}: $.{key}: a cell-wide fact, not this service's: it lives in "
                                   f"the cell spec now ({CELL_FILE}: {where}); remove it here")
+        refuse_retired(data, kind, source)
         ref = data.pop("cell", CELL_FILE)
         if not isinstance(ref, str) or not ref:
             raise ConfigError(f"{source}: $.cell: expected the path of the cell spec ({CELL_FILE}), "

@@ -35,16 +35,13 @@ def _reject_non_finite(value: object, where: str) -> None:
 def from_mapping(data: object, kind: type[T], source: str = "<config>") -> T:
     """Validate plain data (as YAML gives it) into ``kind``; raises ConfigError with the field path.
 
-    A field ``kind`` once had and no longer has (its ``RETIRED`` ClassVar: name -> what to write
-    now) is refused with that migration message, not as a bare unknown field.
+    A field ``kind`` once had and no longer has (its ``RETIRED`` ClassVar: dotted path -> what to
+    write now, e.g. ``model.translation.a_max``) is refused with that migration message, not as a
+    bare unknown field.
     """
     if data is None:
         data = {}
-    retired: dict[str, str] = getattr(kind, "RETIRED", {})
-    if isinstance(data, dict):
-        for key in data:
-            if key in retired:
-                raise ConfigError(f"{source}: $.{key}: no longer a setting: {retired[key]}")
+    refuse_retired(data, kind, source)
     try:
         _reject_non_finite(data, "$")
     except ConfigError as exc:
@@ -55,6 +52,23 @@ def from_mapping(data: object, kind: type[T], source: str = "<config>") -> T:
         return msgspec.convert(data, kind, strict=True)
     except msgspec.ValidationError as exc:
         raise ConfigError(f"{source}: {exc}") from None
+
+
+def refuse_retired(data: object, kind: type, source: str) -> None:
+    """Raise ConfigError with the migration message if ``data`` sets a field ``kind`` retired."""
+    retired: dict[str, str] = getattr(kind, "RETIRED", {})
+    for path, now in retired.items():
+        if _has_path(data, path.split(".")):
+            raise ConfigError(f"{source}: $.{path}: no longer a setting: {now}")
+
+
+def _has_path(data: object, parts: list[str]) -> bool:
+    """Whether nested mappings hold ``parts`` (a YAML field path), whatever its value."""
+    for part in parts:
+        if not isinstance(data, dict) or part not in data:
+            return False
+        data = data[part]
+    return True
 
 
 def read_mapping(path: str | Path) -> dict:

@@ -87,7 +87,7 @@ def proposed_law(intention: int, a_b: float, p: AxisParams) -> tuple[float, floa
         b_v = p.b_d - p.l1 * abs_a  # eq. 6, acceleration
         if b_v < p.b_min:
             b_v = p.b_min
-        g_arg = p.beta * (abs_a - p.a_max)
+        g_arg = p.beta * (abs_a - p.abs_a_max)
         gamma = math.exp(g_arg if g_arg < EXP_ARG_MAX else EXP_ARG_MAX)  # eq. 9
         return b_v, b_v * p.m_d / p.b_d + gamma * p.gamma_scale  # eq. 8, acceleration
     if intention == DECELERATION:
@@ -120,7 +120,7 @@ class AdmittanceModel:
     def __init__(self, params: ModelParams) -> None:
         self.params = params
         self._axes: tuple[AxisParams, ...] = tuple(params.axes)
-        self._ts = params.ts
+        self._ts = params.cycle_s
         self._zoh = params.discretisation == "zoh"
         self._tank_on = params.tank.enabled
         self._tank_max = params.tank.max

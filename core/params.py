@@ -49,8 +49,9 @@ class AxisParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     m_0: Annotated[Positive, _d("kg: virtual mass in the stopping state (eq. 8)")] = 100.0
     beta: Annotated[NonNegative, _d("s^2/m: steepness of Gamma in |a_b| (eq. 9)")] = 8.0
     gamma_scale: Annotated[NonNegative, _d("kg: the mass unit that Gamma of eq. 9 is expressed in")] = 1000.0
-    a_max: Annotated[Positive, _d(
-        "m/s^2: |a|_max of eq. 7 and 9 (chosen from lambda_1, docs/CONTROL.md)")] = 1.75
+    abs_a_max: Annotated[Positive, _d(
+        "m/s^2: |a|_max of eq. 7 and 9 (chosen from lambda_1, docs/CONTROL.md); not the cell's "
+        "ramp limit, which is limits.a_max in cell.yaml")] = 1.75
     eps: Annotated[float, _d("1: reference-model smoothing per cycle", ge=0, lt=1)] = 0.99
     ref_b_low: Annotated[Positive, _d("N s/m: reference-model damping target while v*a > 0")] = 50.0
     ref_b_high: Annotated[Positive, _d("N s/m: reference-model damping target otherwise")] = 180.0
@@ -123,7 +124,7 @@ def rotational(p: AxisParams, r: float = GRIP_RADIUS_M, deadband: float | None =
         m_0=p.m_0 * r2,
         beta=p.beta * r,
         gamma_scale=p.gamma_scale * r2,
-        a_max=p.a_max / r,
+        abs_a_max=p.abs_a_max / r,
         eps=p.eps,
         ref_b_low=p.ref_b_low * r2,
         ref_b_high=p.ref_b_high * r2,
@@ -153,7 +154,7 @@ class ModelParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
     model: ModelName = "proposed"  # the law (docs/CONTROL.md)
     discretisation: Literal["zoh", "euler"] = "zoh"  # exact zero-order hold, or the paper's eq. 4-5
-    ts: Annotated[float, msgspec.Meta(gt=0, le=0.1)] = 0.004  # s: control period (RSI IPO_FAST)
+    cycle_s: Annotated[float, msgspec.Meta(gt=0, le=0.1)] = 0.004  # s: the control period T_s (RSI IPO_FAST)
     axes: Axes6 = _CELL_AXES  # one per axis, order x y z rx ry rz
     tank: TankParams = TankParams()  # passivity guard, per axis
     guard: GuardParams = GuardParams()  # oscillation detector and response (guarded model only)
@@ -198,10 +199,10 @@ class ModelSettings(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_
         """The rotational axes' parameters, derived from the translational ones."""
         return rotational(self.translation, self.grip_radius)
 
-    def params(self, ts: float) -> ModelParams:
-        """The model's full parameters at cycle ``ts`` (s): three translational axes, three derived."""
+    def params(self, cycle_s: float) -> ModelParams:
+        """The model's full parameters at cycle ``cycle_s``: three translational axes, three derived."""
         t, r = self.translation, self.rotation()
-        return ModelParams(model=self.model, discretisation=self.discretisation, ts=ts,
+        return ModelParams(model=self.model, discretisation=self.discretisation, cycle_s=cycle_s,
                            axes=(t, t, t, r, r, r), tank=self.tank, guard=self.guard,
                            follow_robot=self.follow_robot)
 
@@ -222,7 +223,7 @@ def paper_preset(model: str = "proposed", discretisation: str = "euler") -> Mode
     return ModelParams(
         model=model,  # type: ignore[arg-type]  # a Literal checked at run time by _check_model above
         discretisation=discretisation,  # type: ignore[arg-type]  # a Literal checked at run time by _check_model above
-        ts=0.004,
+        cycle_s=0.004,
         axes=(PAPER_AXIS,) * 6,
         tank=TankParams() if model == "guarded" else TankParams(enabled=False, initial=0.0, max=0.0),
         follow_robot=False,

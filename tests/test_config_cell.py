@@ -52,7 +52,7 @@ def assert_agree(spec: CellSpec, cfgs: dict[str, object], folder: Path) -> None:
     sw = supervisor_params(cfgs["safety_walls"])  # type: ignore[arg-type]
     ctl = ControllerCore(cfgs["controller"])  # type: ignore[arg-type]
     cycle, limits = spec.cycle, spec.limits
-    assert gw.cycle_s == sw.cycle_s == ctl.config.model.ts == cycle.cycle_s
+    assert gw.cycle_s == sw.cycle_s == ctl.config.model.cycle_s == cycle.cycle_s
     assert gw.ipoc_per_cycle == cycle.ipoc_per_cycle
     assert gw.a_max == sw.a_max == limits.a_max
     assert gw.rot_a_max == sw.rot_a_max == limits.rot_a_max

@@ -63,7 +63,7 @@ def test_the_period_is_the_cells_cycle(tmp_path: Path) -> None:
     spec = yaml.safe_load((tmp_path / CELL_FILE).read_text())
     spec["cycle"] = {"cycle_s": 0.012, "ipoc_per_cycle": 12}
     (tmp_path / CELL_FILE).write_text(yaml.safe_dump(spec))
-    assert load_service(path, ControllerConfig, "cell1").model.ts == 0.012
+    assert load_service(path, ControllerConfig, "cell1").model.cycle_s == 0.012
 
 
 @pytest.mark.parametrize(("model", "fragment"), [
@@ -77,3 +77,14 @@ def test_a_bad_model_section_is_refused_with_its_path(model: dict, fragment: str
     with pytest.raises(ConfigError) as err:
         load_service(path, ControllerConfig, "cell1")
     assert fragment in str(err.value) and str(path) in str(err.value), str(err.value)
+
+
+def test_the_laws_old_a_max_is_refused_with_its_new_name(tmp_path: Path) -> None:
+    """The law's |a|_max of eq. 7 and 9 was called a_max, like the cell's ramp limit (another quantity)."""
+    path = with_model(tmp_path, {"translation": {"a_max": 1.75}})
+    with pytest.raises(ConfigError, match=r"\$\.model\.translation\.a_max: no longer a setting: renamed "
+                                          r"model\.translation\.abs_a_max"):
+        load_service(path, ControllerConfig, "cell1")
+    (tmp_path / "new").mkdir()
+    ok = with_model(tmp_path / "new", {"translation": {"abs_a_max": 2.5}})
+    assert load_service(ok, ControllerConfig, "cell1").model.axes[0].abs_a_max == 2.5

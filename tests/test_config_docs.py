@@ -42,4 +42,4 @@ def test_show_prints_the_controllers_derived_axes(capsys: pytest.CaptureFixture[
     shown = yaml.safe_load(capsys.readouterr().out)
     axes = shown["model"]["axes"]
     assert len(axes) == 6 and axes[0]["b_d"] == 120.0 and axes[3]["b_d"] == pytest.approx(30.0)
-    assert shown["model"]["ts"] == shown["cell"]["cycle"]["cycle_s"] == 0.004
+    assert shown["model"]["cycle_s"] == shown["cell"]["cycle"]["cycle_s"] == 0.004

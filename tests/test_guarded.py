@@ -149,7 +149,7 @@ def test_voluntary_guiding_is_not_oscillation() -> None:
     raises the severity: no reversals, and |a| stays below a_guard (0.18 of 0.25 m/s^2)."""
     params = paper_preset("guarded")
     model = make_model(params)
-    _, f = profiles.sample(profiles.fig8(peak=30.0, reverse=30.0), params.ts)
+    _, f = profiles.sample(profiles.fig8(peak=30.0, reverse=30.0), params.cycle_s)
     for fk in f:
         model.step([float(fk), 0.0, 0.0, 0.0, 0.0, 0.0])
         assert model.severity == (1.0,) * 6

@@ -18,11 +18,11 @@ from core.params import (
 
 def test_paper_preset_is_table1_in_si() -> None:
     p = paper_preset()
-    assert (p.model, p.discretisation, p.ts, p.tank.enabled) == ("proposed", "euler", 0.004, False)
+    assert (p.model, p.discretisation, p.cycle_s, p.tank.enabled) == ("proposed", "euler", 0.004, False)
     for ax in p.axes:
         assert (ax.m_d, ax.b_d, ax.b_min, ax.b_max) == (150.0, 120.0, 50.0, 180.0)
         assert (ax.l1, ax.l2, ax.alpha, ax.phi, ax.m_0, ax.beta) == (40.0, 10.0, 0.7, 0.2, 100.0, 8.0)
-        assert (ax.gamma_scale, ax.eps, ax.deadband, ax.a_max) == (1000.0, 0.99, 10.0, 1.75)
+        assert (ax.gamma_scale, ax.eps, ax.deadband, ax.abs_a_max) == (1000.0, 0.99, 10.0, 1.75)
     assert paper_preset("fixed", "zoh").discretisation == "zoh"
     assert paper_preset("reference").model == "reference"
 
@@ -30,7 +30,7 @@ def test_paper_preset_is_table1_in_si() -> None:
 def test_a_max_follows_eq7_for_lambda1() -> None:
     ax = paper_preset().axes[0]
     # eq. 7: lambda_1 = (b_d - b'_min) / |a|_max  ->  (120 - 50) / 1.75 = 40
-    assert ax.l1 == pytest.approx((ax.b_d - ax.b_min) / ax.a_max)
+    assert ax.l1 == pytest.approx((ax.b_d - ax.b_min) / ax.abs_a_max)
 
 
 def test_unstable_preset() -> None:
@@ -52,7 +52,7 @@ def test_cell_preset_rotational_axes_at_half_metre() -> None:
         assert ax.b_d == pytest.approx(30.0)
         assert (ax.b_min, ax.b_max, ax.m_0) == pytest.approx((12.5, 45.0, 25.0))
         assert (ax.l1, ax.l2) == pytest.approx((5.0, 1.25))
-        assert (ax.beta, ax.phi, ax.a_max, ax.gamma_scale) == pytest.approx((4.0, 0.8, 3.5, 250.0))
+        assert (ax.beta, ax.phi, ax.abs_a_max, ax.gamma_scale) == pytest.approx((4.0, 0.8, 3.5, 250.0))
         assert ax.deadband == pytest.approx(5.0)
     assert ModelParams() == cell_preset("proposed")
 
@@ -122,4 +122,4 @@ def test_bad_yaml_refused_with_field_path(tmp_path: Path, text: str, fragment: s
 def test_params_are_frozen() -> None:
     with pytest.raises(AttributeError):
         cell_preset().ts = 0.012  # type: ignore[misc]
-    assert msgspec.structs.replace(cell_preset(), ts=0.012).ts == 0.012
+    assert msgspec.structs.replace(cell_preset(), cycle_s=0.012).cycle_s == 0.012

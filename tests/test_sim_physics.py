@@ -188,7 +188,7 @@ def closed_loop(profile: profiles.AnyProfile, config: ControllerConfig,
     pose -> stand-in reading -> ControllerCore -> base-frame increment -> pose. The trace rows are
     settle.TRACE_COLUMNS."""
     core = pipeline.ControllerCore(config)
-    ts = config.model.ts
+    ts = config.model.cycle_s
     pos = np.array(cell.START_POSE[0:3]) / 1000.0
     rot = scipy_kuka(np.radians(cell.START_POSE[3:6]))
     rows = []
@@ -212,7 +212,7 @@ RIGHT = ControllerConfig(cell=CellSpec(payload=SIM))
 
 def test_in_a_closed_loop_the_part_rests_where_it_was_released() -> None:
     tr = closed_loop(TILT, RIGHT)
-    m = settle.release_drift(tr, TILT, RIGHT.model.ts)
+    m = settle.release_drift(tr, TILT, RIGHT.model.cycle_s)
     # the scenario turns the part 10-30 deg about x (C from 180 deg), then about z (A)
     tilt = np.degrees(np.abs(np.remainder(tr[:, 7], 2 * math.pi) - math.pi))
     assert 10.0 <= tilt.max() <= 30.0 and 10.0 <= np.degrees(np.abs(tr[:, 5])).max() <= 30.0
@@ -232,7 +232,7 @@ def test_in_a_closed_loop_a_wrong_frame_shows_as_drift(fault: str, monkeypatch: 
         config = ControllerConfig(cell=CellSpec(payload=wrong))
     else:
         mount = (math.radians(30.0), 0.0, 0.0)  # turned on the flange: invisible while the tool points down
-    m = settle.release_drift(closed_loop(TILT, config, mount), TILT, RIGHT.model.ts)
+    m = settle.release_drift(closed_loop(TILT, config, mount), TILT, RIGHT.model.cycle_s)
     moved = [r["moved_mm"] for r in m["releases"]]
     turned = [r["moved_deg"] for r in m["releases"]]
     assert settle.drift_problems(m) or m["releases_not_at_rest"], m

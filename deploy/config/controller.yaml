@@ -18,7 +18,7 @@ model:
     m_0: 100.0
     beta: 8.0
     gamma_scale: 1000.0
-    a_max: 1.75
+    abs_a_max: 1.75
     eps: 0.99
     ref_b_low: 50.0
     ref_b_high: 180.0

@@ -69,7 +69,7 @@ def sweep(
         for i, r in enumerate(ratios):
             p = fixed_params(b, r, discretisation)
             tr = drag(p, job, operator, plant_p, noise_n, seed)
-            index[i, j] = metrics.tremble_index(tr.v_meas, p.ts)
+            index[i, j] = metrics.tremble_index(tr.v_meas, p.cycle_s)
             diverged[i, j] = tr.diverged
             done += 1
             if progress is not None:

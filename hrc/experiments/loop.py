@@ -61,7 +61,7 @@ def open_loop(params: ModelParams, profile: profiles.Profile, model: AdmittanceM
     ``model`` (optional, at rest) replaces ``make_model(params)``: for experiment-only laws.
     """
     model = model or make_model(params)
-    t, f_raw = profiles.sample(profile, params.ts)
+    t, f_raw = profiles.sample(profile, params.cycle_s)
     n = t.size
     out = _arrays(n)
     out["t"], out["f_raw"] = t, f_raw
@@ -101,7 +101,7 @@ def closed_loop(
     ``goal`` is the operator's intended trajectory on that axis (a 1-axis Goal); ``disturbance``
     (optional) adds a force (N) to the sensor reading, e.g. a test tap or sensor noise.
     """
-    ts = params.ts
+    ts = params.cycle_s
     plant_p = plant or PlantParams(ts=ts)
     if not math.isclose(plant_p.ts, ts):
         raise ValueError(f"plant ts {plant_p.ts} differs from the model's {ts}")

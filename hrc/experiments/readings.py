@@ -49,7 +49,7 @@ class PerSecondEpsReference(AdmittanceModel):
 
     def _law(self, j: int, intention: int, v_b: float, a_b: float, p: AxisParams) -> tuple[float, float]:
         target = p.ref_b_low if v_b * a_b > 0.0 else p.ref_b_high
-        e = p.eps ** self.params.ts
+        e = p.eps ** self.params.cycle_s
         b = e * self._b[j] + (1.0 - e) * target
         return b, b * p.m_d / p.b_d
 

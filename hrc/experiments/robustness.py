@@ -77,9 +77,10 @@ def drag(
 ) -> Trace:
     """One closed-loop drag of ``task`` on axis x, optionally with sensor noise."""
     goal = drag_goal(task.distance, task.move_s, task.start_s, task.dwell_s, task.back)
-    n = int(task.duration_s / params.ts) + 1
+    n = int(task.duration_s / params.cycle_s) + 1
     return closed_loop(
-        params, goal, task.duration_s, operator, plant, disturbance=sensor_noise(noise_n, seed, n, params.ts)
+        params, goal, task.duration_s, operator, plant,
+        disturbance=sensor_noise(noise_n, seed, n, params.cycle_s)
     )
 
 
@@ -126,7 +127,7 @@ def run(
     for name, p in chosen.items():
         tr = drag(p, job, operator, plant_p, noise_n, seed)
         traces[name] = tr
-        per_model[name] = run_metrics(tr, p.ts, job)
+        per_model[name] = run_metrics(tr, p.cycle_s, job)
     ranking = sorted(
         per_model, key=lambda n: (not per_model[n]["diverged"], -per_model[n]["tremble_index_mps"])
     )

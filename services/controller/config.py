@@ -32,6 +32,10 @@ class ControllerConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_o
     MOVED: ClassVar[dict[str, str]] = {
         "payload": "payload", "mount": "mount", "model.ts": "cycle.cycle_s",
     }
+    RETIRED: ClassVar[dict[str, str]] = {
+        "model.translation.a_max": "renamed model.translation.abs_a_max (the paper's |a|_max of eq. 7 "
+                                   "and 9); the cell's ramp limit is limits.a_max in cell.yaml",
+    }
     FILE_FORMS: ClassVar[dict[str, type]] = {"model": ModelSettings}
     """Fields whose YAML form is another type (documented as that type)."""
 
@@ -61,8 +65,8 @@ class ControllerConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_o
         if self.cell.payload is None:
             raise ValueError("the cell spec has no payload: identify it (hrc experiment calibrate); "
                              "an unknown 40 kg load would read as a 390 N push")
-        if abs(self.model.ts - self.cell.cycle.cycle_s) > 1e-12:
-            raise ValueError(f"model.ts {self.model.ts} s is not the cell's cycle "
+        if abs(self.model.cycle_s - self.cell.cycle.cycle_s) > 1e-12:
+            raise ValueError(f"model.cycle_s {self.model.cycle_s} s is not the cell's cycle "
                              f"{self.cell.cycle.cycle_s} s")
 
     @classmethod
@@ -87,4 +91,4 @@ class ControllerConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_o
         rot = self.model.axes[3:]
         same = rot[0] == rot[1] == rot[2]
         axes = msgspec.to_builtins(rot[0]) if same else [msgspec.to_builtins(a) for a in rot]
-        return {"ts": self.model.ts, "rotational_axes": axes}
+        return {"cycle_s": self.model.cycle_s, "rotational_axes": axes}

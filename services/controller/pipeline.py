@@ -83,7 +83,7 @@ class ControllerCore:
         # executed a cycle or two later is the same step, not a change to follow); a brake: that cycle's
         source = state.last_step_source or state.last_step_ipoc
         mine = next((d for ipoc, d in self._steps if ipoc == source), None)
-        ts = self.config.model.ts
+        ts = self.config.model.cycle_s
         v = self.model.state.v
         n = 0
         for j in range(6):

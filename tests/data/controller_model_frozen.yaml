@@ -4,7 +4,7 @@
 # m_min (30 kg, 7.5 kg m^2) and the guard's mass_exponent were added on main (issue 11) before the merge.
 model: proposed  # fixed | reference | proposed | guarded (core.params.MODEL_NAMES; docs/CONTROL.md)
 discretisation: zoh
-ts: 0.004
+cycle_s: 0.004
 axes:
 - m_d: 150.0
   b_d: 120.0
@@ -17,7 +17,7 @@ axes:
   m_0: 100.0
   beta: 8.0
   gamma_scale: 1000.0
-  a_max: 1.75
+  abs_a_max: 1.75
   eps: 0.99
   ref_b_low: 50.0
   ref_b_high: 180.0
@@ -40,7 +40,7 @@ axes:
   m_0: 100.0
   beta: 8.0
   gamma_scale: 1000.0
-  a_max: 1.75
+  abs_a_max: 1.75
   eps: 0.99
   ref_b_low: 50.0
   ref_b_high: 180.0
@@ -63,7 +63,7 @@ axes:
   m_0: 100.0
   beta: 8.0
   gamma_scale: 1000.0
-  a_max: 1.75
+  abs_a_max: 1.75
   eps: 0.99
   ref_b_low: 50.0
   ref_b_high: 180.0
@@ -86,7 +86,7 @@ axes:
   m_0: 25.0
   beta: 4.0
   gamma_scale: 250.0
-  a_max: 3.5
+  abs_a_max: 3.5
   eps: 0.99
   ref_b_low: 12.5
   ref_b_high: 45.0
@@ -109,7 +109,7 @@ axes:
   m_0: 25.0
   beta: 4.0
   gamma_scale: 250.0
-  a_max: 3.5
+  abs_a_max: 3.5
   eps: 0.99
   ref_b_low: 12.5
   ref_b_high: 45.0
@@ -132,7 +132,7 @@ axes:
   m_0: 25.0
   beta: 4.0
   gamma_scale: 250.0
-  a_max: 3.5
+  abs_a_max: 3.5
   eps: 0.99
   ref_b_low: 12.5
   ref_b_high: 45.0

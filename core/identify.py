@@ -20,9 +20,11 @@ The procedure (docs/WALLS-AND-PAYLOAD.md, "Identifying the payload"):
    pose's sample (a motion of the robot or a jump of the force during it: back to settle);
 5. solve (core.payload.identify, its own condition check), then ramp back to the start orientation.
 
-Fail-safe: anything unexpected (the robot not following the commanded orientation, no settling, no
-wrench samples, a refused solve) ends the procedure with a reason, braking along the ramp to rest
-and holding still there; it never moves on in doubt.
+A pose the robot did not reach to within REACH_RAD (steps lost to late replies or the supervisor's
+holds) is approached again from where the robot stopped, up to REACH_ATTEMPTS moves. Fail-safe:
+anything unexpected (the robot not reaching a pose, no settling, no wrench samples, a refused solve)
+ends the procedure with a reason, braking along the ramp to rest and holding still there; it never
+moves on in doubt.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from typing import Annotated
 import msgspec
 import numpy as np
 
-from core.frames import Mat9, abc9, exp9, log9, mul9, mul9_t
+from core.frames import IDENTITY9, Mat9, abc9, exp9, log9, mul9, mul9_t
 from core.limits import braking_length
 from core.payload import MAX_CONDITION, STANDARD_GRAVITY, PayloadParams, identify, wrench_of_payload
 from core.vectors import Vec3
@@ -48,7 +50,8 @@ BISECTIONS = 48
 SHRINK = 0.9  # a tilt that leaves the inner orientation walls is multiplied by this until all fit
 MIN_TILT = 0.02  # rad: below this no useful set fits inside the walls
 WALL_SLACK = 0.01  # rad inside the inner orientation walls, for the robot's tracking
-FOLLOW_LIMIT = 0.05  # rad: a measured orientation further than this from the commanded one: refused
+REACH_RAD = 0.01  # rad: at rest further than this from the pose's orientation: move again from there
+REACH_ATTEMPTS = 3  # moves toward one pose before the procedure is refused (the robot does not follow)
 MIN_SAMPLES_SHARE = 0.5  # a window needs at least this share of the expected sensor samples
 JUMP_SIGMAS = 6.0  # a sample further than this many settle thresholds from the settled mean: not static
 NOMINAL = PayloadParams(mass=1.0, com=(0.0, 0.0, 0.1))  # for the planned condition (mass and com cancel)
@@ -221,9 +224,11 @@ class Procedure:
         self.tilt = 0.0
         self.planned = math.inf
         self.index = 0  # pose being approached / sampled
+        self._attempts = 0  # moves toward it so far
         self.samples: list[PoseSample] = []
         self.result: IdentifyReport | None = None
-        self._cmd: Mat9 | None = None  # the commanded orientation (start + every own step)
+        self._cmd: Mat9 | None = None  # the commanded orientation (the move's start + every own step)
+        self._meas: Mat9 = IDENTITY9  # the newest measured orientation
         self._axis: Vec3 = (0.0, 0.0, 0.0)
         self._remaining = 0.0
         self._step = 0.0  # current step length along the move's axis, rad
@@ -254,15 +259,12 @@ class Procedure:
     def step(self, abc: Vec3) -> Vec3:
         """One robot cycle at the measured A B C (rad): the base-frame rotation step to command."""
         self.cycles += 1
-        meas = abc9(*abc)
+        meas = self._meas = abc9(*abc)
         if self._cmd is None:
             self._start(abc, meas)
             if self.phase is Phase.REFUSED:
                 return (0.0, 0.0, 0.0)
         assert self._cmd is not None
-        if self.phase in (Phase.MOVE, Phase.RETURN) and _angle_between(meas, self._cmd) > FOLLOW_LIMIT:
-            self._refuse(f"the robot did not follow the commanded orientation (more than {FOLLOW_LIMIT} rad "
-                         "off): the supervisor held or limited the motion")
         if self.phase in (Phase.MOVE, Phase.RETURN):
             return self._move()
         if self.phase is Phase.STOPPING:
@@ -272,6 +274,11 @@ class Procedure:
         elif self.phase is Phase.COLLECT:
             self._collect(meas, abc)
         return (0.0, 0.0, 0.0)
+
+    def abort(self, reason: str) -> None:
+        """End the procedure from outside (the shell's own checks): brake to rest, hold, refused."""
+        if not self.finished:
+            self._refuse(reason)
 
     @property
     def finished(self) -> bool:
@@ -296,7 +303,10 @@ class Procedure:
         self._begin_move(0)
 
     def _begin_move(self, index: int) -> None:
-        assert self._cmd is not None
+        """From rest at the measured orientation (steps the robot lost, to a late reply or a hold,
+        are not carried on), toward pose ``index``."""
+        self._cmd = self._meas
+        self._attempts = self._attempts + 1 if index == self.index else 1
         self.index = index
         target = self.plan[index]
         x, y, z = log9(mul9_t(target, self._cmd))
@@ -359,6 +369,17 @@ class Procedure:
         w = np.array([v for _, v in self._window])
         std = w.std(axis=0)
         if np.all(std[:3] <= self.s.settle_force_n) and np.all(std[3:] <= self.s.settle_torque_nm):
+            off = _angle_between(meas, self.plan[self.index])
+            if off > REACH_RAD:  # steps lost on the way (late replies, holds): again, from here
+                if self._attempts >= REACH_ATTEMPTS:
+                    where = f"pose {self.index + 1}/{len(self.plan)}"
+                    self._refuse(f"{where}: the robot is {off:.3f} rad from it after {self._attempts} moves: "
+                                 "the supervisor held or limited the motion",
+                                 moving=False)
+                    return
+                self.phase = Phase.MOVE
+                self._begin_move(self.index)
+                return
             self.phase = Phase.COLLECT
             self._phase_cycle = self.cycles
             self._settled_mean = w.mean(axis=0)

@@ -131,17 +131,39 @@ def test_a_force_that_never_settles_is_refused_at_rest() -> None:
     assert not np.any(out["steps"][-5:])
 
 
-def test_a_robot_that_does_not_follow_is_braked_and_refused() -> None:
+def test_a_robot_that_does_not_follow_is_refused_at_rest() -> None:
     proc = Procedure(FAST, TS, IDENTITY9)
     steps = []
-    # the robot never moves (a supervisor that holds): the commanded orientation runs away from it
+    # the robot never moves (a supervisor that holds): every move ends short of its pose
     while not proc.finished and proc.cycles < 100_000:
         steps.append(proc.step(START))
         for _ in range(4):
             f, t = wrench_of_payload(np.array(abc9(*START)).reshape(3, 3), TRUE)
             proc.observe((*f, *t))
-    assert proc.phase is Phase.REFUSED and "did not follow" in proc.result.reason  # type: ignore[union-attr]
+    r = proc.result
+    assert proc.phase is Phase.REFUSED and r is not None and "after 3 moves" in r.reason, r
+    assert r.poses == 1  # the start pose, which it was at
     s = np.array(steps)
     lim = FAST.rot_accel * TS * TS
     assert np.max(np.linalg.norm(np.diff(s, axis=0, prepend=0.0), axis=1)) <= lim * (1 + 1e-9)
     assert not np.any(s[-1])
+
+
+def test_lost_steps_are_made_up_from_where_the_robot_stopped() -> None:
+    """A robot that drops every 7th step (late replies) still reaches every pose, within REACH_RAD."""
+    proc = Procedure(FAST, TS, IDENTITY9)
+    rot = abc9(*START)
+    reached = []
+    while not proc.finished and proc.cycles < 200_000:
+        d = proc.step(abc_of9(rot))
+        if proc.cycles % 7:
+            rot = mul9(exp9(*d), rot)
+        rs = np.array(rot).reshape(3, 3)
+        f, t = wrench_of_payload(rs, TRUE)
+        for _ in range(4):
+            proc.observe((*f, *t))
+        if proc.phase is Phase.COLLECT:
+            reached.append(log9(mul9_t(rot, proc.plan[proc.index])))
+    assert proc.phase is Phase.DONE and proc.result is not None and proc.result.ok
+    assert max(math.hypot(*v) for v in reached) <= 0.01
+    assert proc.result.mass_kg == pytest.approx(43.5, rel=1e-6)

@@ -181,6 +181,7 @@ class Keys:
         self.tare = f"{self.prefix}/ft/tare"
         self.robot_state = f"{self.prefix}/robot/state"
         self.command = f"{self.prefix}/controller/command"
+        self.identify = f"{self.prefix}/controller/identify"  # payload identification's report (JSON)
         self.approved = f"{self.prefix}/safety/approved"
         self.safety_status = f"{self.prefix}/safety/status"
         self.safety_reset = f"{self.prefix}/safety/reset"

@@ -77,7 +77,7 @@ HISTORY_READERS: tuple[str, ...] = ("recorder", "monitor", "operator")
 """Identities that may query the publishers' history caches (late joiners: recorder, monitors)."""
 PUTS: dict[str, tuple[str, ...]] = {
     "sensor_gw": (_K.wrench,),
-    "controller": (_K.command,),
+    "controller": (_K.command, _K.identify),
     "safety_walls": (_K.approved, _K.safety_status),
     "robot_gw": (_K.robot_state,),
     "recorder": (),

@@ -9,13 +9,15 @@ from __future__ import annotations
 import threading
 import time
 
+import msgspec
 import zenoh
 
 from common import bus
 from common.bus import HealthState, LatestBox, decode_or_count, percentiles
 from common.cyclecheck import CycleGuard, report_to
-from common.messages import MotionCommand, RobotState, Vec6, Wrench, decoder, encode, new_epoch
+from common.messages import ZERO6, MotionCommand, RobotState, Vec6, Wrench, decoder, encode, new_epoch
 from common.runner import Service
+from core.identify import Procedure
 from core.units import MS_PER_NS
 from services.controller.config import ControllerConfig
 from services.controller.pipeline import ControllerCore, as_vec6
@@ -27,8 +29,10 @@ COUNTERS = ("commands", "no_force_cycles", "nonfinite_forces", "malformed", "mod
 class ControllerShell:
     """Wires ControllerCore to Zenoh through the service runner."""
 
-    def __init__(self, svc: Service, config: ControllerConfig) -> None:
+    def __init__(self, svc: Service, config: ControllerConfig, procedure: Procedure | None = None) -> None:
         self.core = ControllerCore(config)
+        self.procedure = procedure  # payload identification instead of the admittance model
+        self.log = svc.log
         self.lock = threading.Lock()
         self.epoch = new_epoch()  # this run's identity (not a time: clocks step)
         self.seq = 0
@@ -45,6 +49,9 @@ class ControllerShell:
         self._dec_wrench = decoder(Wrench)
         self.pub = svc.publisher(  # late joiners get the last seconds
             svc.keys.command, rate_hz=bus.CYCLE_RATE_MAX_HZ, express=True, priority=zenoh.Priority.REAL_TIME)
+        if procedure is not None:  # the report, kept for late joiners (hrc up, a monitor)
+            self.identify_pub = svc.publisher(svc.keys.identify, rate_hz=1.0)
+            self.reported = False
         svc.subscriber(svc.keys.wrench, self._on_wrench)
         svc.subscriber(svc.keys.robot_state, self._on_state)
 
@@ -54,6 +61,10 @@ class ControllerShell:
             self.wrench_box.set(msg)
             with self.lock:
                 self.core.observe_wrench(msg, self.pose)
+                if self.procedure is not None:
+                    for s in msg.samples():
+                        if s.valid:
+                            self.procedure.observe((*s.force, *s.torque))
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         t0 = time.perf_counter_ns()
@@ -62,8 +73,12 @@ class ControllerShell:
             return
         self.pose = state.pose
         wrench, _, wrench_t = self.wrench_box.get()
-        if not self.cycle.observe(state.ipoc, state.recv_ns or state.stamp_ns):
+        cycle_ok = self.cycle.observe(state.ipoc, state.recv_ns or state.stamp_ns)
+        if not cycle_ok:
             wrench = None  # the cycle is not (yet) the cell spec's: no force, the model stops
+        if self.procedure is not None:
+            self._identify_cycle(state, cycle_ok)
+            return
         with self.lock:
             out, used = self.core.step(state, wrench, time.monotonic_ns() - wrench_t)
             self.seq += 1
@@ -92,6 +107,34 @@ class ControllerShell:
         self.compute_us.append((time.perf_counter_ns() - t0) / 1000.0)
         if len(self.compute_us) > LATENCY_WINDOW:
             del self.compute_us[: LATENCY_WINDOW // 2]
+
+    def _identify_cycle(self, state: RobotState, cycle_ok: bool) -> None:
+        """One cycle of the payload identification: its rotation step as the command (the supervisor
+        approves it as any other); once it has finished, its report on keys.identify."""
+        proc = self.procedure
+        assert proc is not None
+        with self.lock:
+            if not cycle_ok and proc.cycles > 0 and not proc.finished:
+                proc.abort("the robot's cycle is not the cell spec's any more")
+            rx, ry, rz = proc.step(state.pose[3:6]) if (cycle_ok or proc.cycles > 0) else (0.0, 0.0, 0.0)
+            ts = self.core.config.model.ts
+            self.seq += 1
+            cmd = MotionCommand(seq=self.seq, stamp_ns=time.time_ns(), ipoc=state.ipoc,
+                                delta=(0.0, 0.0, 0.0, rx, ry, rz),
+                                velocity=(0.0, 0.0, 0.0, rx / ts, ry / ts, rz / ts),
+                                epoch=self.epoch, b_v=ZERO6, m_v=ZERO6, state_recv_ns=state.recv_ns,
+                                model="identify")
+            report = proc.result if proc.finished and not self.reported else None
+            if report is not None:
+                self.reported = True
+        self.pub.put(encode(cmd))
+        self.health.count("commands")
+        if report is not None:
+            self.identify_pub.put(msgspec.json.encode(report))
+            self.log("info" if report.ok else "error",
+                     "payload_identified" if report.ok else "payload_identification_refused",
+                     mass_kg=report.mass_kg, com_m=report.com_m, condition=report.condition,
+                     reason=report.reason)
 
     def _refresh_health(self, h: HealthState) -> None:
         """The rule's own counters into the health answer (a Zenoh thread; reads only)."""

@@ -82,10 +82,27 @@ def scenario(name: str, duration: float | None = None) -> profiles.AnyProfile:
         return profiles.sequence(p(30.0, ramp=0.5, hold=1.5), r(hold=2.0), lead=1.0)
     if name == "hold":
         return profiles.sequence(r(hold=5.0, name="quiescence"), lead=1.0)
+    if name == "identify":  # nobody touches the part: the controller moves it (core.identify)
+        return profiles.sequence(r(hold=IDENTIFY_S, name="payload identification"), lead=0.0)
     raise ValueError(f"unknown scenario {name!r}: choose from {', '.join(SCENARIOS)}")
 
 
-SCENARIOS = ("default", "drag", "push", "hold", "soak", "pullback", "tilt")
+SCENARIOS = ("default", "drag", "push", "hold", "soak", "pullback", "tilt", "identify")
+IDENTIFY_S = 180.0  # the identify scenario's longest run; hrc up ends it when the controller reports
+
+
+def parse_payload(text: str) -> Load:
+    """``MASS,CX,CY,CZ`` (kg, m in the sensor frame) -> the stand-in's Load; ValueError if not."""
+    parts = text.split(",")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        raise ValueError(f"{text!r}: want MASS,CX,CY,CZ (kg, then m), four numbers") from None
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{text!r}: want MASS,CX,CY,CZ (kg, then m), four finite numbers")
+    if not 0.0 < values[0] <= 1000.0 or max(abs(v) for v in values[1:]) > 2.0:
+        raise ValueError(f"{text!r}: the mass must be within 0-1000 kg and the centre within 2 m")
+    return Load(mass=values[0], com=(values[1], values[2], values[3]))
 
 
 SENSOR_FAULTS = ("stuck", "spike", "silent")
@@ -310,6 +327,13 @@ def _fault_arg(text: str) -> SensorFault:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _payload_arg(text: str) -> Load:
+    try:
+        return parse_payload(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the simulated cell hardware for one scenario."""
     ap = argparse.ArgumentParser(prog="python -m sim.cell", description=__doc__.splitlines()[0])
@@ -335,6 +359,8 @@ def main(argv: list[str] | None = None) -> int:
                          f"sample {SPIKE_N:.0f} N more), silent (nothing sent); DURATION in s (repeatable)")
     ap.add_argument("--ipoc-step", type=int, default=None,
                     help="IPOC units per cycle (default: the cycle in ms)")
+    ap.add_argument("--payload", type=_payload_arg, default=SIM_PAYLOAD, metavar="MASS,CX,CY,CZ",
+                    help="the load the stand-in carries (kg; m, sensor frame); default: the spec's")
     args = ap.parse_args(argv)
     host, port = args.gateway.rsplit(":", 1)
     stopper = Stopper().install()
@@ -352,7 +378,8 @@ def main(argv: list[str] | None = None) -> int:
                        poscorr_deg=90.0, lag_s=0.008, delay_cycles=1, cycle_s=args.cycle_ms / 1000.0,
                        ipoc_step=args.ipoc_step)
     arm = None if args.arm_stiffness is None else CellArm(args.arm_stiffness, kuka.cycle_s)
-    cell = SimCell(kuka, ati, scenario(args.scenario, args.duration), stop_after=args.duration, arm=arm,
+    cell = SimCell(kuka, ati, scenario(args.scenario, args.duration), payload=args.payload,
+                   stop_after=args.duration, arm=arm,
                    trace_path=args.trace, sensor_faults=tuple(args.sensor_fault))
     try:
         print(f"sim cell: sensor on udp {ati.rdt_port}, http {ati.http_port}", file=sys.stderr, flush=True)

@@ -46,6 +46,7 @@ SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux; arrival stamps 
 _TS = struct.Struct("@qq")
 _MAX_REPLY_BYTES = 64 * 1024
 _MAX_CHILDREN = 256
+LATE_IPOCS_KEPT = 100_000  # IPOCs of late cycles kept in the report (6 minutes of every cycle late)
 
 KEYS6 = ("X", "Y", "Z", "A", "B", "C")
 
@@ -265,6 +266,7 @@ class Report:
     late: int = 0  # cycles without an acceptable reply by the deadline (<Delay D> reports these + skipped)
     max_consecutive_late: int = 0
     late_cycles: list[int] = field(default_factory=list)  # indices of the first 100 late cycles
+    late_ipocs: list[int] = field(default_factory=list)  # IPOCs of the first LATE_IPOCS_KEPT late cycles
     late_arrivals: int = 0  # replies with the right IPOC that arrived after the deadline
     stale_replies: int = 0  # replies with another cycle's IPOC
     foreign_datagrams: int = 0
@@ -445,6 +447,8 @@ class KukaStandIn:
                     rep.late += 1
                     if len(rep.late_cycles) < 100:
                         rep.late_cycles.append(k)
+                    if len(rep.late_ipocs) < LATE_IPOCS_KEPT:  # the trace's rows where the robot, not
+                        rep.late_ipocs.append(ipoc)  # the gateway, decided the correction (zero)
                     consecutive += 1
                     rep.max_consecutive_late = max(rep.max_consecutive_late, consecutive)
                     self._apply(self._last_k if o.holdon else (0.0,) * 6)

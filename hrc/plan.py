@@ -22,6 +22,7 @@ from common.messages import SERVICES
 from common.procs import free_port, python_argv
 from core.params import ModelSettings
 from core.units import MM_PER_M
+from hrc import identify
 from sim import cell as simcell
 from sim import profiles
 
@@ -197,13 +198,14 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
             "--ipoc-step", str(spec.cycle.ipoc_per_cycle),
             *(["--arm-stiffness", str(args.arm_stiffness)] if args.arm_stiffness else []),
             *(a for f in getattr(args, "sensor_fault", ()) for a in ("--sensor-fault", f)),
-            *(["--duration", str(args.duration)] if args.duration else [])), restart=False))
+            *(["--duration", str(args.duration)] if args.duration else []),
+            *identify.sim_args(args)), restart=False))
     sensor = ["--sensor", "127.0.0.1", "--rdt-port", str(ports.rdt), "--http-port", str(ports.http)] if sim \
         else ["--sensor", args.sensor]
     svc_args = {
         "sensor_gw": sensor,
         "robot_gw": ["--rsi-bind", args.rsi_bind or f"127.0.0.1:{ports.rsi}"],
-        "controller": ["--model", args.model],
+        "controller": ["--model", args.model, *identify.controller_args(args)],
         "safety_walls": [],
         "recorder": [],
     }

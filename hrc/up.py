@@ -38,7 +38,7 @@ from common.bus import query_health, zenoh_config
 from common.messages import DEFAULT_CELL, SERVICES, Health, Keys
 from common.procs import child_env, source_root
 from core.params import MODEL_NAMES
-from hrc import motion_metrics, plan, progress, zenohcfg
+from hrc import identify, motion_metrics, plan, progress, zenohcfg
 from hrc.cellwatch import CellWatch
 from hrc.summary import RunFacts, build_summary, fault_effect, print_summary
 from hrc.supervise import Managed
@@ -70,6 +70,7 @@ class Cell:
         self.log_errors: dict[str, str] = {}  # service -> the last error line of its log (no health)
         self.session: zenoh.Session | None = None
         self.watch: CellWatch | None = None
+        self.identify: identify.IdentifyWatch | None = None  # --scenario identify: the controller's report
         self.health: dict[str, Health] = {}
         self.baseline: dict[str, Health] = {}  # the answers at RSI_ON: counters before the run
         self.t_unix_start = time.time()
@@ -111,6 +112,8 @@ class Cell:
         if self.session is None:
             return False
         self.watch = CellWatch(self.session, Keys(self.plan.cell))
+        if getattr(self.args, "scenario", "") == identify.SCENARIO:
+            self.identify = identify.IdentifyWatch(self.session, Keys(self.plan.cell))
         for name in SERVICES:
             self.procs[name].start()
         self.say(f"hrc up: cell {self.plan.cell!r}, router {self.plan.endpoint}, run dir {self.plan.run_dir}")
@@ -194,6 +197,8 @@ class Cell:
             self.check(now)
             if sim is not None and not sim.alive:
                 break
+            if self.identify is not None and self.identify.report is not None:
+                break  # identified (or refused) and at rest: the run is done
             self.stop_request.wait(POLL_S)
 
     def finish(self) -> None:
@@ -224,6 +229,8 @@ class Cell:
         self._close_session()
 
     def _close_session(self) -> None:
+        if self.identify is not None:
+            self.identify.close()
         if self.watch is not None:
             self.watch.close()
             self.watch = None
@@ -277,7 +284,7 @@ def run(args: argparse.Namespace) -> int:
     early: list[int] = []  # a signal before the cell exists: do not start it at all
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: early.append(signum))
-    refusal = plan.real_cell_refusal(args)
+    refusal = plan.real_cell_refusal(args) or identify.refusal(args)
     if refusal:
         print(f"hrc up: {refusal}", file=sys.stderr)
         return EXIT_REFUSED
@@ -305,6 +312,8 @@ def run(args: argparse.Namespace) -> int:
     for name, message in cell.refusals().items():
         print(f"hrc up: {name} refused to start: {message}", file=sys.stderr)
     summary = summarise(cell, time.monotonic() - t_start)
+    if args.scenario == identify.SCENARIO:
+        identified(cell, summary, args)
     if summary.get("recording") and not args.no_plot:
         draw_plot(summary, args)
     if args.summary:
@@ -315,7 +324,31 @@ def run(args: argparse.Namespace) -> int:
                                        f"{exc.strerror or exc}")
     if not args.quiet:
         print_summary(summary)
-    return exit_code(cell, alive, summary)
+    code = exit_code(cell, alive, summary)
+    if code == EXIT_OK and args.scenario == identify.SCENARIO and not summary.get("payload_identified"):
+        return EXIT_FAILED  # refused: the reason is in the summary, nothing was written
+    return code
+
+
+def identified(cell: Cell, summary: dict, args: argparse.Namespace) -> None:
+    """The identify scenario's summary block, and the payload written where asked (only if identified)."""
+    report = cell.identify.report if cell.identify is not None else None
+    trace = motion_metrics.read_trace(cell.plan.trace_file)
+    robot = {}
+    if cell.plan.report_file.exists():
+        robot = json.loads(cell.plan.report_file.read_text()).get("kuka", {})
+    summary.update(identify.summary_block(report, trace, cell.plan.spec, robot))
+    info = summary["identification"]
+    if not info["ok"]:
+        summary["problems"].append(f"payload identification refused: {info['reason']}")
+        summary["problems_by_kind"].setdefault("identification", []).append(info["reason"])
+    elif args.write_payload and report is not None:
+        gravity = cell.plan.spec.payload.gravity if cell.plan.spec.payload else (0.0, 0.0, -9.80665)
+        try:
+            identify.write_payload(Path(args.write_payload), report, gravity)
+            summary["payload_written"] = str(Path(args.write_payload).resolve())
+        except (identify.ConfigError, OSError) as exc:
+            summary["problems"].append(f"the payload could not be written to {args.write_payload}: {exc}")
 
 
 def exit_code(cell: Cell, alive: bool, summary: dict) -> int:
@@ -508,6 +541,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kill", action="append", default=[], type=plan.parse_kill, metavar="SERVICE@SECONDS",
                    help="fault drill: kill -9 SERVICE that many seconds after RSI_ON (repeatable); "
                         "it is restarted with back-off like any crash")
+    identify.add_arguments(p)
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--foxglove", type=int, metavar="PORT",
                    help="serve the run live to Foxglove on ws://127.0.0.1:PORT (read-only; docs/FOXGLOVE.md)")

@@ -77,7 +77,8 @@ class CellSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=
     limits: Annotated[Limits, _doc("Speed and acceleration limits, and the approval horizon.")] = Limits()
     payload: Annotated[PayloadParams | None, _doc(
         "The load on the sensor (mass, com, offsets, gravity; core.payload). Identify it for the "
-        "real load (hrc experiment calibrate): an unknown 40 kg load reads as a 390 N push.")] = None
+        "real load (a rough one first, then hrc up --scenario identify --write-payload): an unknown "
+        "40 kg load reads as a 390 N push.")] = None
     mount: Annotated[SensorMount, _doc(
         "How the F/T sensor sits on the frame the robot reports (abc: KUKA A B C, rad).")] = SensorMount()
     walls: Annotated[WallParams | None, _doc(

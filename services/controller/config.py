@@ -60,7 +60,8 @@ class ControllerConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_o
 
     def __post_init__(self) -> None:
         if self.cell.payload is None:
-            raise ValueError("the cell spec has no payload: identify it (hrc experiment calibrate); "
+            raise ValueError("the cell spec has no payload: write a rough one (mass, com), then identify it "
+                             "(hrc up --scenario identify --write-payload); "
                              "an unknown 40 kg load would read as a 390 N push")
         if abs(self.model.ts - self.cell.cycle.cycle_s) > 1e-12:
             raise ValueError(f"model.ts {self.model.ts} s is not the cell's cycle "

@@ -182,6 +182,9 @@ class Keys:
         self.robot_state = f"{self.prefix}/robot/state"
         self.command = f"{self.prefix}/controller/command"
         self.identify = f"{self.prefix}/controller/identify"  # payload identification's report (JSON)
+        self.param_get = f"{self.prefix}/controller/param/get"  # the law parameters (JSON), anyone
+        self.param_set = f"{self.prefix}/controller/param/set"  # a live change (JSON), the operator only
+        self.param_change = f"{self.prefix}/controller/param/change"  # every accepted change (JSON)
         self.approved = f"{self.prefix}/safety/approved"
         self.safety_status = f"{self.prefix}/safety/status"
         self.safety_reset = f"{self.prefix}/safety/reset"

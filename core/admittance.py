@@ -16,6 +16,8 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
+import msgspec
+
 from core.deadband import deadband
 from core.guard import OscillationWatch
 from core.params import MODEL_NAMES, AxisParams, ModelParams
@@ -155,6 +157,15 @@ class AdmittanceModel:
     def _law(self, j: int, intention: int, v_b: float, a_b: float, p: AxisParams) -> tuple[float, float]:
         """(b, m) for axis j this step."""
         raise NotImplementedError
+
+    def retune(self, params: ModelParams) -> None:
+        """New axis parameters from the next step on, the state kept (velocity, acceleration,
+        intention, b and m of the last step, tanks): a live change continues the motion. The law,
+        the period, the tank and the guard stay as they are (they are not live parameters)."""
+        if len(params.axes) != N_AXES:
+            raise ValueError(f"need {N_AXES} axes, got {len(params.axes)}")
+        self.params = msgspec.structs.replace(self.params, axes=params.axes)
+        self._axes = tuple(params.axes)
 
     def follow(self, axis: int, v: float) -> None:
         """Set one axis's velocity to what the robot executed (the model follows the robot)."""

@@ -77,15 +77,19 @@ HISTORY_READERS: tuple[str, ...] = ("recorder", "monitor", "operator")
 """Identities that may query the publishers' history caches (late joiners: recorder, monitors)."""
 PUTS: dict[str, tuple[str, ...]] = {
     "sensor_gw": (_K.wrench,),
-    "controller": (_K.command, _K.identify),
+    "controller": (_K.command, _K.identify, _K.param_change),
     "safety_walls": (_K.approved, _K.safety_status),
     "robot_gw": (_K.robot_state,),
     "recorder": (),
 }
 """Data keys each service alone may publish (besides its own log)."""
-QUERYABLES: dict[str, tuple[str, ...]] = {"sensor_gw": (_K.tare,), "safety_walls": (_K.safety_reset,)}
+QUERYABLES: dict[str, tuple[str, ...]] = {"sensor_gw": (_K.tare,), "safety_walls": (_K.safety_reset,),
+                                          "controller": (_K.param_get, _K.param_set)}
 """Queryables each service alone may declare and answer (besides its own health)."""
-OPERATOR_QUERIES: tuple[str, ...] = (_K.tare, _K.safety_reset)
+OPERATOR_QUERIES: tuple[str, ...] = (_K.tare, _K.safety_reset, _K.param_set)
+"""Queries only the operator identity may ask (a live parameter change among them: hrc param set)."""
+EVERYONE_QUERIES: tuple[str, ...] = (_K.health_all, _K.param_get)
+"""Queries every identity may ask (health; the controller's parameters: hrc param list/get)."""
 
 
 def dev_password(identity: str) -> str:
@@ -104,7 +108,7 @@ def acl_block() -> dict:
         {"id": "ask_history", "messages": ["query"], "flows": ["ingress"], "permission": "allow",
          "key_exprs": [CELL_ADV]},
         {"id": "ask_health", "messages": ["query"], "flows": ["ingress"], "permission": "allow",
-         "key_exprs": [rel(_K.health_all)]},
+         "key_exprs": [rel(k) for k in EVERYONE_QUERIES]},
         {"id": "forward", "messages": list(ALL_MESSAGES), "flows": ["ingress"], "permission": "allow",
          "key_exprs": [CELL_ALL, CELL_ADV]},
         {"id": "operate", "messages": ["query"], "flows": ["ingress"], "permission": "allow",

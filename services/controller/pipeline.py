@@ -25,9 +25,11 @@ from collections import deque
 from common.messages import RobotState, Vec6, Wrench
 from core.admittance import AdmittanceModel, StepOut, make_model
 from core.frames import abc_to_matrix
+from core.params import ModelParams
 from core.payload import external_wrench, wrench_of_payload
 from core.sensorcheck import ForceLimits, Liveness, first_over_limit
 from core.units import NS_PER_S
+from services.controller import params
 from services.controller.config import ControllerConfig
 
 NO_FORCE: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -54,6 +56,31 @@ class ControllerCore:
         self.overload = ""  # why a record since the last cycle was an overload ('' : none)
         self.overload_cycles = 0
         self.frozen_cycles = 0
+        self.settings = params.settings_of(config.model)  # the live law parameters
+        self._blend_from = config.model
+        self._blend_to: ModelParams | None = None  # blending toward these (a live change)
+        self._blend_k = 0
+        self._blend_cycles = max(1, round(params.BLEND_S / config.model.ts))
+
+    def set_param(self, name: str, value: float | str, stamp_ns: int, by: str = "") -> params.Change:
+        """A live change of one law parameter (services/controller/params.py), validated like the
+        YAML (ParamError otherwise); the model blends to it over params.BLEND_S, its state kept."""
+        old = params.names(self.settings)[name] if name in params.names(self.settings) else math.nan
+        settings = params.with_value(self.settings, name, value)
+        self.settings = settings
+        self._blend_from = self.model.params  # where it is now (mid-blend too)
+        self._blend_to = settings.params(self.config.model.ts)
+        self._blend_k = 0
+        return params.Change(name=name, old=old, new=params.names(settings)[name], stamp_ns=stamp_ns, by=by)
+
+    def _blend_step(self) -> None:
+        if self._blend_to is None:
+            return
+        self._blend_k += 1
+        k = self._blend_k / self._blend_cycles
+        self.model.retune(params.blend(self._blend_from, self._blend_to, k))
+        if k >= 1.0:
+            self._blend_to = None
 
     def observe_wrench(self, wrench: Wrench, pose: Vec6 | None) -> None:
         """Every record a message carries, as it arrives: the liveness watch, and the overload check
@@ -132,6 +159,7 @@ class ControllerCore:
         else:
             w = tuple(v * k for v, k in zip(w, self._mask, strict=True))  # type: ignore[assignment]
         self.follow(state, w)
+        self._blend_step()
         out = self.model.step(w)
         self._steps.append((state.ipoc, out.delta))
         return out, used

@@ -19,6 +19,7 @@ from common.messages import ZERO6, MotionCommand, RobotState, Vec6, Wrench, deco
 from common.runner import Service
 from core.identify import Procedure
 from core.units import MS_PER_NS
+from services.controller import params
 from services.controller.config import ControllerConfig
 from services.controller.pipeline import ControllerCore, as_vec6
 
@@ -52,6 +53,10 @@ class ControllerShell:
         if procedure is not None:  # the report, kept for late joiners (hrc up, a monitor)
             self.identify_pub = svc.publisher(svc.keys.identify, rate_hz=1.0)
             self.reported = False
+        self.param_pub = svc.publisher(svc.keys.param_change, rate_hz=1.0)  # every accepted change
+        self.keys = svc.keys
+        svc.queryable(svc.keys.param_get, self._on_param_get)
+        svc.queryable(svc.keys.param_set, self._on_param_set)  # the ACL lets only the operator ask
         svc.subscriber(svc.keys.wrench, self._on_wrench)
         svc.subscriber(svc.keys.robot_state, self._on_state)
 
@@ -107,6 +112,32 @@ class ControllerShell:
         self.compute_us.append((time.perf_counter_ns() - t0) / 1000.0)
         if len(self.compute_us) > LATENCY_WINDOW:
             del self.compute_us[: LATENCY_WINDOW // 2]
+
+    def _on_param_get(self, query: zenoh.Query) -> None:
+        with self.lock:
+            values = params.names(self.core.settings)
+        query.reply(self.keys.param_get, msgspec.json.encode({"ok": True, "params": values}))
+
+    def _on_param_set(self, query: zenoh.Query) -> None:
+        """{"name": ..., "value": ..., "by": ...} -> the change, or why not (the field's reason)."""
+        try:
+            req = msgspec.json.decode(query.payload.to_bytes() if query.payload else b"{}")
+            name, value = str(req["name"]), req["value"]
+        except (msgspec.DecodeError, KeyError, TypeError):
+            query.reply(self.keys.param_set, msgspec.json.encode(
+                {"ok": False, "detail": 'want {"name": NAME, "value": VALUE}'}))
+            return
+        try:
+            with self.lock:
+                change = self.core.set_param(name, value, time.time_ns(), str(req.get("by", "")))
+        except params.ParamError as exc:
+            self.log("warn", "param_refused", name=name, value=value, detail=str(exc))
+            query.reply(self.keys.param_set, msgspec.json.encode({"ok": False, "detail": str(exc)}))
+            return
+        data = msgspec.json.encode(change)
+        self.param_pub.put(data)  # recorded (an MCAP channel) and listed by hrc up
+        self.log("info", "param_changed", **msgspec.to_builtins(change))
+        query.reply(self.keys.param_set, msgspec.json.encode({"ok": True, "change": change}))
 
     def _identify_cycle(self, state: RobotState, cycle_ok: bool) -> None:
         """One cycle of the payload identification: its rotation step as the command (the supervisor

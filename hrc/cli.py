@@ -13,7 +13,7 @@ import importlib.util
 import sys
 
 SUBCOMMANDS: tuple[str, ...] = ("up", "experiment", "monitor", "plot", "health", "foxglove_live", "topic",
-                                "info", "replay", "kuka_files", "check")
+                                "info", "replay", "kuka_files", "check", "param")
 """Modules under hrc/ that register a sub-command (the command's name is the module's choice)."""
 DISTRIBUTION = "hrc-admittance"
 

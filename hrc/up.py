@@ -38,7 +38,7 @@ from common.bus import query_health, zenoh_config
 from common.messages import DEFAULT_CELL, SERVICES, Health, Keys
 from common.procs import child_env, source_root
 from core.params import MODEL_NAMES
-from hrc import identify, motion_metrics, plan, progress, zenohcfg
+from hrc import identify, motion_metrics, param, plan, progress, zenohcfg
 from hrc.cellwatch import CellWatch
 from hrc.summary import RunFacts, build_summary, fault_effect, print_summary
 from hrc.supervise import Managed
@@ -71,6 +71,7 @@ class Cell:
         self.session: zenoh.Session | None = None
         self.watch: CellWatch | None = None
         self.identify: identify.IdentifyWatch | None = None  # --scenario identify: the controller's report
+        self.params: param.ChangeWatch | None = None  # hrc param set during the run
         self.health: dict[str, Health] = {}
         self.baseline: dict[str, Health] = {}  # the answers at RSI_ON: counters before the run
         self.t_unix_start = time.time()
@@ -112,6 +113,7 @@ class Cell:
         if self.session is None:
             return False
         self.watch = CellWatch(self.session, Keys(self.plan.cell))
+        self.params = param.ChangeWatch(self.session, Keys(self.plan.cell))
         if getattr(self.args, "scenario", "") == identify.SCENARIO:
             self.identify = identify.IdentifyWatch(self.session, Keys(self.plan.cell))
         for name in SERVICES:
@@ -231,6 +233,8 @@ class Cell:
     def _close_session(self) -> None:
         if self.identify is not None:
             self.identify.close()
+        if self.params is not None:
+            self.params.close()
         if self.watch is not None:
             self.watch.close()
             self.watch = None
@@ -294,6 +298,7 @@ def run(args: argparse.Namespace) -> int:
     run_dir, zconf, configs = prepared
     own_zenoh = str(args.zenoh or zconf[zenohcfg.MONITOR])
     p = plan.make_plan(args, run_dir, zconf, plan.pick_ports(), configs)
+    param.write_run_info(run_dir, p.cell, p.endpoint)  # for hrc param --run DIR
     say = print if not args.quiet else (lambda *a, **k: None)
     cell = Cell(p, child_env(source_root(), die_with_parent=True), say, args)
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -312,6 +317,7 @@ def run(args: argparse.Namespace) -> int:
     for name, message in cell.refusals().items():
         print(f"hrc up: {name} refused to start: {message}", file=sys.stderr)
     summary = summarise(cell, time.monotonic() - t_start)
+    summary["parameter_changes"] = list(cell.params.changes) if cell.params is not None else []
     if args.scenario == identify.SCENARIO:
         identified(cell, summary, args)
     if summary.get("recording") and not args.no_plot:

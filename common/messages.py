@@ -155,13 +155,24 @@ class Reply(msgspec.Struct, frozen=True, tag="reply", kw_only=True):
     detail: str = ""
 
 
+class ParamChange(msgspec.Struct, frozen=True, tag="param_change", kw_only=True):
+    """One live change of a law parameter the controller accepted (hrc param set), on param_change."""
+
+    name: str  # e.g. translation.b_d (services/controller/params.py)
+    old: float
+    new: float
+    stamp_ns: int  # time.time_ns() when it was accepted; the model blends to it over blend_s
+    blend_s: float
+    by: str = ""  # the identity the request named
+
+
 def new_epoch() -> int:
     """A publisher run's identity: random, non-zero, 63 bits; never derived from a clock, which can step
     back (a supervisor restarted after its host's clock stepped back used to be refused for good)."""
     return secrets.randbits(63) | 1
 
 
-Message = Wrench | RobotState | MotionCommand | ApprovedCommand | SafetyStatus | Health | Reply
+Message = Wrench | RobotState | MotionCommand | ApprovedCommand | SafetyStatus | Health | Reply | ParamChange
 
 CellName = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_\-]+$", min_length=1, max_length=64)]
 DEFAULT_CELL = "cell1"

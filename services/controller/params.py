@@ -17,6 +17,7 @@ from typing import Any
 
 import msgspec
 
+from common.messages import ParamChange
 from core.params import AxisParams, ModelParams, ModelSettings
 
 BLEND_S = 0.5
@@ -80,12 +81,6 @@ def blend(old: ModelParams, new: ModelParams, k: float) -> ModelParams:
     return msgspec.structs.replace(new, axes=tuple(axes))  # type: ignore[arg-type]
 
 
-class Change(msgspec.Struct, frozen=True, kw_only=True):
-    """One accepted change, as the controller publishes it (keys.param_change) and hrc up lists it."""
-
-    name: str
-    old: float
-    new: float
-    stamp_ns: int
-    blend_s: float = BLEND_S
-    by: str = ""  # who asked (the query's identity as the request names it)
+def change(name: str, old: float, new: float, stamp_ns: int, by: str = "") -> ParamChange:
+    """The record of one accepted change (published on keys.param_change, recorded, listed by hrc up)."""
+    return ParamChange(name=name, old=old, new=new, stamp_ns=stamp_ns, blend_s=BLEND_S, by=by)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from common.messages import RobotState, Vec6, Wrench
+from common.messages import ParamChange, RobotState, Vec6, Wrench
 from core.admittance import AdmittanceModel, StepOut, make_model
 from core.frames import abc_to_matrix
 from core.params import ModelParams
@@ -62,7 +62,7 @@ class ControllerCore:
         self._blend_k = 0
         self._blend_cycles = max(1, round(params.BLEND_S / config.model.ts))
 
-    def set_param(self, name: str, value: float | str, stamp_ns: int, by: str = "") -> params.Change:
+    def set_param(self, name: str, value: float | str, stamp_ns: int, by: str = "") -> ParamChange:
         """A live change of one law parameter (services/controller/params.py), validated like the
         YAML (ParamError otherwise); the model blends to it over params.BLEND_S, its state kept."""
         old = params.names(self.settings)[name] if name in params.names(self.settings) else math.nan
@@ -71,7 +71,7 @@ class ControllerCore:
         self._blend_from = self.model.params  # where it is now (mid-blend too)
         self._blend_to = settings.params(self.config.model.ts)
         self._blend_k = 0
-        return params.Change(name=name, old=old, new=params.names(settings)[name], stamp_ns=stamp_ns, by=by)
+        return params.change(name, old, params.names(settings)[name], stamp_ns, by)
 
     def _blend_step(self) -> None:
         if self._blend_to is None:

@@ -134,8 +134,7 @@ class ControllerShell:
             self.log("warn", "param_refused", name=name, value=value, detail=str(exc))
             query.reply(self.keys.param_set, msgspec.json.encode({"ok": False, "detail": str(exc)}))
             return
-        data = msgspec.json.encode(change)
-        self.param_pub.put(data)  # recorded (an MCAP channel) and listed by hrc up
+        self.param_pub.put(encode(change))  # recorded (an MCAP channel) and listed by hrc up
         self.log("info", "param_changed", **msgspec.to_builtins(change))
         query.reply(self.keys.param_set, msgspec.json.encode({"ok": True, "change": change}))
 

@@ -28,6 +28,7 @@ from common.messages import (
     ApprovedCommand,
     Health,
     MotionCommand,
+    ParamChange,
     Reply,
     RobotState,
     SafetyStatus,
@@ -40,7 +41,7 @@ MESSAGE_ENCODING = "json"
 SCHEMA_PREFIX = "hrc."
 
 MESSAGE_TYPES: tuple[type[msgspec.Struct], ...] = (
-    Wrench, RobotState, MotionCommand, ApprovedCommand, SafetyStatus, Health, Reply,
+    Wrench, RobotState, MotionCommand, ApprovedCommand, SafetyStatus, Health, Reply, ParamChange,
 )
 """Every Struct the recorder can meet on the cell's key space."""
 

@@ -16,6 +16,7 @@ from typing import Annotated
 
 import msgspec
 
+from core.identify import IdentifyReport
 from core.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
 from core.vectors import ONE6, ZERO6, Intention, Vec3, Vec6, Zone
 
@@ -172,7 +173,8 @@ def new_epoch() -> int:
     return secrets.randbits(63) | 1
 
 
-Message = Wrench | RobotState | MotionCommand | ApprovedCommand | SafetyStatus | Health | Reply | ParamChange
+Message = (Wrench | RobotState | MotionCommand | ApprovedCommand | SafetyStatus | Health | Reply | ParamChange
+           | IdentifyReport)
 
 CellName = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_\-]+$", min_length=1, max_length=64)]
 DEFAULT_CELL = "cell1"

@@ -104,7 +104,7 @@ class PoseSample(msgspec.Struct, frozen=True):
     n: int  # wrench samples averaged
 
 
-class IdentifyReport(msgspec.Struct, frozen=True, kw_only=True):
+class IdentifyReport(msgspec.Struct, frozen=True, kw_only=True, tag="identify_report"):
     """The outcome: the identified payload, or why there is none (nothing is written then)."""
 
     ok: bool

@@ -3,8 +3,9 @@
 The procedure itself is core.identify, run by the controller in place of its admittance model (its
 steps go to the supervisor like any command, so the limits and walls apply). Here: the arguments
 (``--sim-payload``, ``--write-payload``, ``--identify-settings``), the watch on the controller's
-report (keys.identify), the summary's ``payload_identified`` block and its table rows, the figures
-of the motion from the robot stand-in's trace, and writing the payload block of a cell spec.
+report (keys.identify, a tagged message), the summary's ``payload_identified`` block and its
+table rows, the figures of the motion from the robot stand-in's trace, and writing the payload
+block of a cell spec.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import zenoh
 
 from common.cell import CellSpec
 from common.config import ConfigError, from_mapping, read_mapping
-from common.messages import Keys
+from common.messages import Keys, decoder
 from core.frames import abc9, log9, mul9_t
 from core.identify import IdentifyReport, IdentifySettings
 from core.units import MM_PER_M
@@ -92,11 +93,12 @@ class IdentifyWatch:
     def __init__(self, session: zenoh.Session, keys: Keys) -> None:
         self.lock = threading.Lock()
         self.report: IdentifyReport | None = None
+        self.dec = decoder(IdentifyReport)
         self.sub: zenoh.Subscriber | None = session.declare_subscriber(keys.identify, self._on_report)
 
     def _on_report(self, sample: zenoh.Sample) -> None:
         try:
-            report = msgspec.json.decode(sample.payload.to_bytes(), type=IdentifyReport)
+            report = self.dec.decode(sample.payload.to_bytes())
         except msgspec.DecodeError:
             return
         with self.lock:

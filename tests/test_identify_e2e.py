@@ -16,6 +16,7 @@ import pytest
 
 from common.cell import load_cell
 from core.walls import orientation_coordinates
+from services.recorder.salvage import iter_messages
 from tests.procs import run
 
 pytestmark = pytest.mark.slow
@@ -87,6 +88,9 @@ def test_identify_finds_the_load_the_spec_does_not_know(tmp_path: Path) -> None:
         for x, ax in zip((*(row[8:11] / 1000.0), *rv), (*walls.position, *walls.orientation), strict=True):
             assert ax.lo - ax.margin <= x <= ax.hi + ax.margin, (row, why)
     assert s["identification"]["motion"]["past_outer_wall"] is False, why
+    # the report is in the recording, as its own channel
+    topics = {ch.topic for rec in s["recordings"] for ch, _, _ in iter_messages(rec)}
+    assert any(t.endswith("controller/identify") for t in topics), topics
 
 
 def test_identify_refuses_a_badly_conditioned_set_and_writes_nothing(tmp_path: Path) -> None:

@@ -160,7 +160,7 @@ class ControllerShell:
         self.pub.put(encode(cmd))
         self.health.count("commands")
         if report is not None:
-            self.identify_pub.put(msgspec.json.encode(report))
+            self.identify_pub.put(encode(report))  # recorded, and hrc up's end of the run
             self.log("info" if report.ok else "error",
                      "payload_identified" if report.ok else "payload_identification_refused",
                      mass_kg=report.mass_kg, com_m=report.com_m, condition=report.condition,

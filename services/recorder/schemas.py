@@ -34,6 +34,7 @@ from common.messages import (
     SafetyStatus,
     Wrench,
 )
+from core.identify import IdentifyReport
 from services.recorder.foxglove_schemas import FOXGLOVE_SCHEMAS
 
 SCHEMA_ENCODING = "jsonschema"
@@ -42,6 +43,7 @@ SCHEMA_PREFIX = "hrc."
 
 MESSAGE_TYPES: tuple[type[msgspec.Struct], ...] = (
     Wrench, RobotState, MotionCommand, ApprovedCommand, SafetyStatus, Health, Reply, ParamChange,
+    IdentifyReport,
 )
 """Every Struct the recorder can meet on the cell's key space."""
 

@@ -1,16 +1,18 @@
 """`hrc param set` against a running cell (`hrc up --scenario drag`): real processes, Zenoh, ACL, UDP.
 
-Three requests while the operator drags the part: the operator sets translation.b_d 160 (accepted,
-recorded, no step above a_max), the operator asks 5000 (refused, exit 2, the field's reason), the
-monitor identity asks 170 (refused by the ACL: no answer, exit 3, nothing changed). Each is started
-in the background by an --at drill so that the run loop is not held up by it.
+While the operator drags the part, the operator sets translation.b_d 160 (started by an --at drill
+in the background, so that the run loop is not held up): accepted, recorded, no step above a_max.
+Then, the cell still up: the monitor identity asks 170 (the ACL drops it: no answer, exit 3), the
+operator asks 5000 (refused, exit 2, the field's reason), and a get still reads 160.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import signal
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -18,33 +20,46 @@ import pytest
 
 from common.cell import load_cell
 from services.recorder.salvage import iter_messages
-from tests.procs import run
+from tests.procs import run, start
 
 pytestmark = pytest.mark.slow
 
 RKORR_UNIT = 1e-4  # robot_gw writes RKorr with 4 decimals (mm): a change can be off by this x sqrt(3)
-
-
-def drill(at: float, out: Path, tag: str, *args: str) -> str:
-    cmd = " ".join([sys.executable, "-m", "hrc.param", "set", "--run", str(out), *args])
-    return f"--at={at}=({cmd} > {out}/{tag}.log 2>&1; echo $? > {out}/{tag}.rc) &"
+WAIT_S = 120.0  # a ceiling for the background request, not a floor
 
 
 def test_a_damping_change_during_a_drag_is_accepted_recorded_and_bumpless(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    res = run("hrc", "up", "--scenario", "drag", "--out", str(out), "--summary", str(out / "summary.json"),
-              "--quiet", "--no-plot",
-              drill(1.0, out, "set", "controller", "translation.b_d", "160"),
-              drill(1.2, out, "bad", "controller", "translation.b_d", "5000"),
-              drill(1.4, out, "monitor", "--identity", "monitor", "controller", "translation.b_d", "170"),
-              timeout=240)
+    cmd = " ".join([sys.executable, "-m", "hrc.param", "set", "--run", str(out), "controller",
+                    "translation.b_d", "160"])
+    rc_file = f"{out}/set.rc"
+    # the drag pushes from 0.5 s to 8 s; --duration keeps the cell up (at rest) for the requests after
+    # it (on a loaded machine each takes seconds to start); the test stops it once they are done
+    up = start("hrc", "up", "--scenario", "drag", "--duration", "150", "--out", str(out), "--summary",
+               str(out / "summary.json"), "--quiet", "--no-plot",
+               f"--at=0.3=({cmd} > {out}/set.log 2>&1; echo $? > {rc_file}.tmp; mv {rc_file}.tmp {rc_file})"
+               " &")
+    try:
+        deadline = time.monotonic() + WAIT_S
+        while not (out / "set.rc").exists() and up.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert (out / "set.rc").exists(), "the background hrc param set never finished"
+        assert (out / "set.rc").read_text().strip() == "0", (out / "set.log").read_text()
+        monitor = run("hrc.param", "set", "--run", str(out), "--identity", "monitor", "controller",
+                      "translation.b_d", "170", timeout=150)
+        bad = run("hrc.param", "set", "--run", str(out), "controller", "translation.b_d", "5000", timeout=150)
+        got = run("hrc.param", "get", "--run", str(out), "controller", "translation.b_d", timeout=150)
+        listed = run("hrc", "param", "list", "--run", str(out), "controller", timeout=150)
+        up.send_signal(signal.SIGTERM)  # done: the cell stops as at the end of a run, summary written
+    finally:
+        _, stderr = up.communicate(timeout=300)
+    assert monitor.returncode == 3, monitor.stderr
+    assert bad.returncode == 2 and "b_min <= b_d <= b_max" in bad.stderr, bad.stderr
+    assert got.returncode == 0 and got.stdout.strip() == "160", got.stdout + got.stderr  # up; 170 not set
+    assert listed.returncode == 0 and "translation.b_d = 160" in listed.stdout, listed.stdout + listed.stderr
     s = json.loads((out / "summary.json").read_text())
-    why = json.dumps({k: v for k, v in s.items() if k != "events"}, indent=1)[:5000] + res.stderr[-2000:]
-    assert res.returncode == 0, why
-    rc = {t: (out / f"{t}.rc").read_text().strip() for t in ("set", "bad", "monitor")}
-    logs = {t: (out / f"{t}.log").read_text() for t in ("set", "bad", "monitor")}
-    assert rc == {"set": "0", "bad": "2", "monitor": "3"}, (rc, logs)
-    assert "b_min <= b_d <= b_max" in logs["bad"], logs
+    why = json.dumps({k: v for k, v in s.items() if k != "events"}, indent=1)[:5000] + stderr[-2000:]
+    assert up.returncode in (0, 128 + signal.SIGTERM), why
     # accepted once, listed in the summary, recorded in the MCAP file
     changes = s["parameter_changes"]
     assert [(c["name"], c["old"], c["new"]) for c in changes] == [("translation.b_d", 120.0, 160.0)], why
@@ -68,5 +83,5 @@ def test_a_damping_change_during_a_drag_is_accepted_recorded_and_bumpless(tmp_pa
     keep = ~(own[1:] | own[:-1])
     accel = np.linalg.norm(np.diff(corr, axis=0), axis=1)[keep] / 1000.0 / ts**2
     assert accel.max() <= spec.limits.a_max + RKORR_UNIT * math.sqrt(3) / 1000.0 / ts**2, why
-    # the monitor's request changed nothing: the controller still says 160 (its log's last change)
-    assert "param_changed" in (out / "logs" / "controller.log").read_text()
+    # one change in the controller's log too (the monitor's and the refused request changed nothing)
+    assert (out / "logs" / "controller.log").read_text().count('"param_changed"') == 1

@@ -16,6 +16,7 @@ from typing import Annotated, Any, TypeVar
 
 import msgspec
 
+from core.identify import IdentifyReport
 from core.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
 from core.vectors import ONE6, ZERO6, Intention, Vec3, Vec6, Zone
 
@@ -155,13 +156,25 @@ class Reply(msgspec.Struct, frozen=True, tag="reply", kw_only=True):
     detail: str = ""
 
 
+class ParamChange(msgspec.Struct, frozen=True, tag="param_change", kw_only=True):
+    """One live change of a law parameter the controller accepted (hrc param set), on param_change."""
+
+    name: str  # e.g. translation.b_d (services/controller/params.py)
+    old: float
+    new: float
+    stamp_ns: int  # time.time_ns() when it was accepted; the model blends to it over blend_s
+    blend_s: float
+    by: str = ""  # the identity the request named
+
+
 def new_epoch() -> int:
     """A publisher run's identity: random, non-zero, 63 bits; never derived from a clock, which can step
     back (a supervisor restarted after its host's clock stepped back used to be refused for good)."""
     return secrets.randbits(63) | 1
 
 
-Message = Wrench | RobotState | MotionCommand | ApprovedCommand | SafetyStatus | Health | Reply
+Message = (Wrench | RobotState | MotionCommand | ApprovedCommand | SafetyStatus | Health | Reply | ParamChange
+           | IdentifyReport)
 
 CellName = Annotated[str, msgspec.Meta(pattern=r"^[A-Za-z0-9_\-]+$", min_length=1, max_length=64)]
 DEFAULT_CELL = "cell1"
@@ -181,6 +194,10 @@ class Keys:
         self.tare = f"{self.prefix}/ft/tare"
         self.robot_state = f"{self.prefix}/robot/state"
         self.command = f"{self.prefix}/controller/command"
+        self.identify = f"{self.prefix}/controller/identify"  # payload identification's report (JSON)
+        self.param_get = f"{self.prefix}/controller/param/get"  # the law parameters (JSON), anyone
+        self.param_set = f"{self.prefix}/controller/param/set"  # a live change (JSON), the operator only
+        self.param_change = f"{self.prefix}/controller/param/change"  # every accepted change (JSON)
         self.approved = f"{self.prefix}/safety/approved"
         self.safety_status = f"{self.prefix}/safety/status"
         self.safety_reset = f"{self.prefix}/safety/reset"

@@ -28,11 +28,13 @@ from common.messages import (
     ApprovedCommand,
     Health,
     MotionCommand,
+    ParamChange,
     Reply,
     RobotState,
     SafetyStatus,
     Wrench,
 )
+from core.identify import IdentifyReport
 from services.recorder.foxglove_schemas import FOXGLOVE_SCHEMAS
 
 SCHEMA_ENCODING = "jsonschema"
@@ -40,7 +42,8 @@ MESSAGE_ENCODING = "json"
 SCHEMA_PREFIX = "hrc."
 
 MESSAGE_TYPES: tuple[type[msgspec.Struct], ...] = (
-    Wrench, RobotState, MotionCommand, ApprovedCommand, SafetyStatus, Health, Reply,
+    Wrench, RobotState, MotionCommand, ApprovedCommand, SafetyStatus, Health, Reply, ParamChange,
+    IdentifyReport,
 )
 """Every Struct the recorder can meet on the cell's key space."""
 

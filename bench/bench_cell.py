@@ -178,36 +178,34 @@ STALL_MS = 3.0  # a wrench stream gap longer than this (1 kHz nominal) is a stal
 
 
 def wrench_stream(w: np.ndarray, t_from: int, t_to: int) -> dict:
-    """How regular the force stream was while the cell cycled, and where each stall came from.
+    """How regular the force stream was while the cell cycled.
 
-    Between two records (sensor_gw's recv_ns, the kernel's arrival stamp of its datagram; a Wrench
+    Between two records (each one's recv_ns is the kernel's arrival stamp of its datagram; a Wrench
     carries every record since the last one, so these are the sensor's records, not the once-a-cycle
-    messages), a gap over STALL_MS is a stall. The stand-in's ft_sequence comes from its clock at
-    send time: when it advanced over at least half the gap, the stand-in sent late; otherwise the
-    record was sent on time and sensor_gw read it late. A Wrench.seq jump is a message published but
-    not recorded (such gaps are counted apart).
+    messages), a gap over STALL_MS is a stall. A kernel stamp does not depend on when sensor_gw reads
+    the socket, so a stall is the sender's or the network's; sensor_gw's own delay is the read to
+    publish time (up to one robot cycle by design: the batch waits for its publish point). A
+    Wrench.seq jump is a message published but not recorded (such gaps are counted apart).
     """
     w = w[(w[:, 3] >= t_from) & (w[:, 3] <= t_to)]
     if len(w) < 2:
         return {}
-    d_seq, d_rdt, d_ft = np.diff(w[:, 0]), np.diff(w[:, 1]), np.diff(w[:, 2])
+    d_seq, d_rdt = np.diff(w[:, 0]), np.diff(w[:, 1])
     gap = np.diff(w[:, 3])
     span_ns = max(1, int(w[-1, 3] - w[0, 3]))
     ft_per_ns = max(1, int(w[-1, 2] - w[0, 2])) / span_ns  # the stand-in's internal rate
     stall = gap > STALL_MS * NS_PER_MS
     unrecorded = stall & (d_seq > 1)  # published messages fall in the gap: the recording's, not the stream's
     stall &= d_seq <= 1  # the same message (0) or the next (1)
-    standin = stall & (d_ft >= 0.5 * gap * ft_per_ns)
+    messages = len(np.unique(w[:, 0]))
     return {
         "records": len(w),
-        "messages": len(np.unique(w[:, 0])),
+        "messages": int(messages),
         "rate_hz": round(len(w) / (span_ns / NS_PER_S), 1),
-        "message_rate_hz": round(len(np.unique(w[:, 0])) / (span_ns / NS_PER_S), 1),
+        "message_rate_hz": round(messages / (span_ns / NS_PER_S), 1),
         "standin_internal_rate_hz": round(ft_per_ns * NS_PER_S, 1),
         "interarrival_ms": pct(gap),
         "stalls": int(stall.sum()),
-        "stalls_standin_sent_late": int(standin.sum()),
-        "stalls_sensor_gw_read_late": int((stall & ~standin).sum()),
         "gaps_over_unrecorded_messages": int(unrecorded.sum()),
         "rdt_records_skipped_by_sensor_gw": int((d_rdt[d_rdt > 1] - 1).sum()),
         "seq_missing_in_recording": int((d_seq[d_seq > 1] - 1).sum()),
@@ -491,6 +489,34 @@ def misses_per_second(health: list[HealthRow]) -> list[dict]:
     return out
 
 
+def recorder_figures(rec: dict, summary: dict, run_dir: Path) -> dict:
+    """What the recorder kept of the run: messages, rates, sequence gaps per key, drops and lost."""
+    lt = rec["log_times"]
+    span = (lt.max() - lt.min()) / NS_PER_S if len(lt) > 1 else 0.0
+    per_s = np.bincount(((lt - lt.min()) // NS_PER_S).astype(np.int64)) if len(lt) else np.zeros(1)
+    rec_health = [h for h in rec["health"] if h.service == "recorder"]
+    drops_health = max((h.counters.get("drops", 0) for h in rec_health), default=0)
+    rec_log = read_recorder_summary(run_dir / "logs" / "recorder.log")
+    gaps = {k: seq_gaps(v) for k, v in rec["per_key"].items()}
+    recorder = {
+        "messages": len(lt),
+        "span_s": round(span, 1),
+        "msg_per_s": round(len(lt) / span, 1) if span else 0.0,
+        "busiest_second_msgs": int(per_s.max()),
+        "seq_gaps": gaps,
+        "robot_state_recorded_vs_published": [gaps["robot/state"]["recorded"],
+                                              summary.get("replied_packets", 0)],
+        "approved_recorded_vs_published": [gaps["safety/approved"]["recorded"],
+                                           summary["safety"]["approved"] + summary["safety"]["vetoed"]],
+        "drops": max(drops_health, int(rec_log.get("drops", 0))),
+        "summary_line": rec_log,
+    }
+    lost = sum(g["missing_inside"] for g in gaps.values())
+    recorder["lost"] = lost + max(0, recorder["robot_state_recorded_vs_published"][1]
+                                  - recorder["robot_state_recorded_vs_published"][0])
+    return recorder
+
+
 def analyse(raw: dict, summary: dict, rec: dict, relay: dict | None, run_dir: Path) -> dict:
     """Every figure of the benchmark from the run's pieces."""
     state, command, approved = rec["state"], rec["command"], rec["approved"]
@@ -539,30 +565,7 @@ def analyse(raw: dict, summary: dict, rec: dict, relay: dict | None, run_dir: Pa
             late_list.append({"t_s": round((recv[k] - t0) / NS_PER_S, 3), "ipoc": int(ipocs[k]),
                               "culprit": who,
                               **extra})
-    # recorder
-    lt = rec["log_times"]
-    span = (lt.max() - lt.min()) / NS_PER_S if len(lt) > 1 else 0.0
-    per_s = np.bincount(((lt - lt.min()) // NS_PER_S).astype(np.int64)) if len(lt) else np.zeros(1)
-    rec_health = [h for h in rec["health"] if h.service == "recorder"]
-    drops_health = max((h.counters.get("drops", 0) for h in rec_health), default=0)
-    rec_log = read_recorder_summary(run_dir / "logs" / "recorder.log")
-    gaps = {k: seq_gaps(v) for k, v in rec["per_key"].items()}
-    recorder = {
-        "messages": len(lt),
-        "span_s": round(span, 1),
-        "msg_per_s": round(len(lt) / span, 1) if span else 0.0,
-        "busiest_second_msgs": int(per_s.max()),
-        "seq_gaps": gaps,
-        "robot_state_recorded_vs_published": [gaps["robot/state"]["recorded"],
-                                              summary.get("replied_packets", 0)],
-        "approved_recorded_vs_published": [gaps["safety/approved"]["recorded"],
-                                           summary["safety"]["approved"] + summary["safety"]["vetoed"]],
-        "drops": max(drops_health, int(rec_log.get("drops", 0))),
-        "summary_line": rec_log,
-    }
-    lost = sum(g["missing_inside"] for g in gaps.values())
-    recorder["lost"] = lost + max(0, recorder["robot_state_recorded_vs_published"][1]
-                                  - recorder["robot_state_recorded_vs_published"][0])
+    recorder = recorder_figures(rec, summary, run_dir)
     out = {
         "cycles": summary["cycles"],
         "on_time_ratio": summary["on_time_ratio"],
@@ -707,9 +710,8 @@ def wrench_line(w: dict) -> str:
         return "no wrench recorded"
     return (f"{w['rate_hz']:.0f} records/s in {w.get('message_rate_hz', 0):.0f} messages/s; record gaps "
             f"p99 {w['interarrival_ms']['p99']:.2f} max "
-            f"{w['interarrival_ms']['max']:.2f} ms; stalls > {STALL_MS:g} ms: {w['stalls']} (stand-in late "
-            f"{w['stalls_standin_sent_late']}, sensor_gw late {w['stalls_sensor_gw_read_late']}); sensor_gw "
-            f"read->publish p99 {w['sensor_gw_read_to_publish_ms']['p99']:.2f} ms")
+            f"{w['interarrival_ms']['max']:.2f} ms; stalls > {STALL_MS:g} ms at the kernel (the sender's): "
+            f"{w['stalls']}; sensor_gw read->publish p99 {w['sensor_gw_read_to_publish_ms']['p99']:.2f} ms")
 
 
 def print_table(f: dict) -> None:

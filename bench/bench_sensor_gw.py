@@ -11,8 +11,8 @@ kernel's ground truth (records held and sent before acting, datagrams dropped on
 
 Runs the ATI stand-in (``python -m sim.ati``) and sensor_gw (``python -m services.sensor_gw``) as
 separate processes on loopback, subscribes to the wrench key over a real Zenoh session, and prints:
-received and published rates, skipped and lost records (from sensor_gw's health), the gateway's
-per-drain processing time (poll wake-up to the last put, from health, one window per second), the
+received and published rates, records not published and lost (from sensor_gw's health), the gateway's
+per-drain processing time (wake-up to the last put, from health, one window per second), the
 time from datagram read to message stamp (from the messages), and the lag from the stand-in's
 sendto() to the gateway's stamp and to the subscriber's callback (joined on rdt_sequence through
 the stand-in's send log). All clocks are the same host's time.time_ns().
@@ -50,7 +50,8 @@ def fmt(p: dict[str, float]) -> str:
     return f"p50 {p['p50']:.3f}  p99 {p['p99']:.3f}  max {p['max']:.3f}  (n={int(p['n'])})"
 
 
-def main() -> int:
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    """The benchmark's options."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rate", type=float, default=7812.0, help="stand-in RDT output rate, Hz")
     ap.add_argument("--duration", type=float, default=10.0, help="seconds of streaming measured")
@@ -65,14 +66,24 @@ def main() -> int:
                     help=f"s between stall starts (default {STALL_EVERY_S}; keep it > 1.2 so that the "
                          "second after a stall is not the next stall)")
     ap.add_argument("--seed", type=int, default=1)
-    args = ap.parse_args()
+    return ap.parse_args(argv)
+
+
+def stall_argv(args: argparse.Namespace) -> list[str]:
+    """The stand-in's --stall options (seeded), stretching the run to hold them all."""
     rng = random.Random(args.seed)
-    stall_args: list[str] = []
+    out: list[str] = []
     for i in range(args.stalls):
         at = STALL_FIRST_S + i * args.stall_every
-        stall_args += ["--stall", f"{at:.3f}:{rng.uniform(*args.stall_ms):.1f}"]
+        out += ["--stall", f"{at:.3f}:{rng.uniform(*args.stall_ms):.1f}"]
     if args.stalls:
         args.duration = max(args.duration, STALL_FIRST_S + args.stalls * args.stall_every)
+    return out
+
+
+def measure(args: argparse.Namespace) -> dict:
+    """Run the stand-in and sensor_gw, subscribe, sample health once a second; the raw figures."""
+    stall_args = stall_argv(args)
     gw_cpu = {1} if args.pin else None
     if args.pin:
         os.sched_setaffinity(0, {0})  # children inherit it (the stand-in); sensor_gw moves to CPU 1
@@ -81,10 +92,7 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix="bench_sensor_gw_"))
     send_log = tmp / "send.bin"
     records_kept = int(args.rate * (args.duration + 10))
-
     hub = zenoh.open(zenoh_config(listen=[endpoint]))
-    arrivals: list[tuple[int, int, int, int, bool]] = []  # ft_sequence, stamp, recv, arrival, valid
-
     raw: list[tuple[int, bytes]] = []  # (arrival time_ns, payload): decoded after the run
 
     def on_sample(sample: zenoh.Sample) -> None:
@@ -130,16 +138,34 @@ def main() -> int:
         _, ati_out, _ = procs.stop(ati, timeout=60)  # it decodes its send log on the way out
         sub.undeclare()
         hub.close()
+    return {"raw": raw, "first": first, "last": last, "windows": windows, "rates": rates, "span": span,
+            "kernel_drops": kernel_drops, "code": code, "gw_err": gw_err, "ati_out": ati_out,
+            "send_log": send_log.read_bytes(), "messages": len(raw)}
+
+
+def records_of(raw: list[tuple[int, bytes]]) -> list[tuple[int, int, int, int, bool]]:
+    """Every record the messages carried (a Wrench holds every record since the last one, newest
+    last): (ft_sequence, message stamp, record's kernel arrival, subscriber's arrival, valid)."""
+    out = []
+    for now, payload in raw:
+        w = decode(payload, Wrench)
+        for e in w.earlier:
+            out.append((e.ft_sequence, w.stamp_ns, e.recv_ns, now, e.valid))
+        out.append((w.ft_sequence, w.stamp_ns, w.recv_ns, now, w.valid))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(argv)
+    m = measure(args)
     sent: dict[int, int] = {}
-    data = send_log.read_bytes()
+    data = m["send_log"]
     for _seq, ft, ns in struct.iter_unpack("<IIQ", data):
         sent.setdefault(ft, ns)  # ft_sequence is unique across requests (rdt_sequence restarts)
-    c0, c1 = first.counters, last.counters  # type: ignore[attr-defined]
+    c0, c1 = m["first"].counters, m["last"].counters
     delta = {k: c1.get(k, 0) - c0.get(k, 0) for k in c1}
-    for now, payload in list(raw):
-        w = decode(payload, Wrench)
-        arrivals.append((w.ft_sequence, w.stamp_ns, w.recv_ns, now, w.valid))  # type: ignore[attr-defined]
-    arr = arrivals
+    arr = records_of(m["raw"])
+    span, windows, rates, code = m["span"], m["windows"], m["rates"], m["code"]
     recv_to_stamp = [(s - r) * MS_PER_NS for _, s, r, _, _ in arr]
     send_to_stamp = [(s - sent[q]) * MS_PER_NS for q, s, _, _, _ in arr if q in sent]
     send_to_sub = [(a - sent[q]) * MS_PER_NS for q, _, _, a, _ in arr if q in sent]
@@ -151,22 +177,24 @@ def main() -> int:
           f"sensor_gw exit code {code}, load average {os.getloadavg()[0]:.2f}")
     print(f"received  {delta['records'] / span:8.1f} /s  (health windows: "
           f"{min(r for r, _ in rates):.0f}-{max(r for r, _ in rates):.0f})")
-    print(f"published {delta['published'] / span:8.1f} /s  (subscriber got {len(arr) / span:.1f} /s)")
-    print(f"skipped {delta['skipped']}  lost {delta['lost']}  duplicate {delta['duplicate']}  "
-          f"reordered {delta['reordered']}  malformed {delta['malformed']}  invalid {delta['invalid']}  "
-          f"restarts {delta['restarts']}")
+    print(f"published {delta['published'] / span:8.1f} records/s in {delta.get('messages', 0) / span:.1f} "
+          f"messages/s (subscriber got {len(arr) / span:.1f} records/s in {m['messages'] / span:.1f} "
+          "messages/s)")
+    print(f"not published {delta['records'] - delta['published']}  lost {delta['lost']}  "
+          f"duplicate {delta['duplicate']}  reordered {delta['reordered']}  malformed {delta['malformed']}  "
+          f"invalid {delta['invalid']}  restarts {delta['restarts']}")
     if p99s:
-        print(f"processing per sample, ms: p99 over 1 s windows: median {p99s[len(p99s) // 2]:.3f}, "
+        print(f"processing per drain, ms: p99 over 1 s windows: median {p99s[len(p99s) // 2]:.3f}, "
               f"worst {p99s[-1]:.3f}; last window {fmt(windows[-1])}")
     print(f"recv -> stamp, ms:          {fmt(percentiles(recv_to_stamp))}")
     print(f"sendto -> stamp (lag), ms:  {fmt(percentiles(send_to_stamp))}")
     print(f"sendto -> subscriber, ms:   {fmt(percentiles(send_to_sub))}")
-    standin = json.loads(ati_out.strip().splitlines()[-1])
+    standin = json.loads(m["ati_out"].strip().splitlines()[-1])
     print(f"stand-in: {standin['sent']}")
     if args.stalls:
-        stall_summary(standin["stalls"], arr, data, c1, kernel_drops)
+        stall_summary(standin["stalls"], arr, data, c1, m["kernel_drops"])
     if code != 0:
-        print(gw_err[-2000:], file=sys.stderr)
+        print(m["gw_err"][-2000:], file=sys.stderr)
     return 0 if code == 0 else 1
 
 

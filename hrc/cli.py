@@ -12,6 +12,8 @@ import importlib.metadata
 import importlib.util
 import sys
 
+from hrc.argcheck import OneLineParser
+
 SUBCOMMANDS: tuple[str, ...] = ("up", "experiment", "monitor", "plot", "health", "foxglove_live", "topic",
                                 "info", "replay", "kuka_files", "check")
 """Modules under hrc/ that register a sub-command (the command's name is the module's choice)."""
@@ -28,7 +30,7 @@ def version() -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrc`` parser with every available sub-command registered."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="hrc", description="Adaptive admittance hand-guiding cell (Shen et al. 2022)."
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")

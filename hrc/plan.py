@@ -122,6 +122,31 @@ def real_cell_refusal(args: argparse.Namespace) -> str | None:
     return None
 
 
+def run_length_s(args: argparse.Namespace) -> float:
+    """Seconds after RSI_ON the run lasts: ``--duration``, else the scenario's length (a real cell
+    without --duration: inf, refused by :func:`real_cell_refusal`)."""
+    if args.duration:
+        return float(args.duration)
+    if args.rsi_bind or args.sensor:
+        return math.inf
+    return profiles.duration(simcell.scenario(args.scenario))
+
+
+def drill_refusal(args: argparse.Namespace) -> str | None:
+    """Why a drill of these arguments would never fire (it is due at or after the run's end), or None."""
+    end = run_length_s(args)
+    due = [("--kill", f"{name}@{at:g}", at) for at, name in args.kill]
+    due += [("--at", f"{at:g}={command}", at) for at, command in args.at]
+    due += [("--sensor-fault", text, simcell.parse_sensor_fault(text).at_s)
+            for text in getattr(args, "sensor_fault", ())]
+    for option, text, at in due:
+        if at >= end:
+            source = "--duration" if args.duration else f"the {args.scenario!r} scenario's length"
+            return (f"argument {option}: {text} is due {at:g} s after RSI_ON, but the run ends at "
+                    f"{end:g} s ({source}); want 0 <= SECONDS < {end:g}")
+    return None
+
+
 def sim_config_data(run_dir: Path, model: str, cell: str = CellSpec().name) -> dict[str, dict]:
     """The simulated cell's spec (``cell``) and service configs, as plain data (name -> YAML content).
 
@@ -233,9 +258,14 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
 def parse_kill(text: str) -> tuple[float, str]:
     """``SERVICE@SECONDS`` -> (seconds after RSI_ON, service)."""
     name, _, at = text.partition("@")
-    if name not in SERVICES or not at:
-        raise argparse.ArgumentTypeError(f"want SERVICE@SECONDS, SERVICE one of {', '.join(SERVICES)}")
-    return float(at), name
+    want = f"want SERVICE@SECONDS, SERVICE one of {', '.join(SERVICES)}, SECONDS >= 0"
+    try:
+        t = float(at)
+    except ValueError:
+        t = math.nan
+    if name not in SERVICES or not (t >= 0 and math.isfinite(t)):
+        raise argparse.ArgumentTypeError(f"{want}, got {text!r}")
+    return t, name
 
 
 def parse_at(text: str) -> tuple[float, str]:
@@ -245,8 +275,8 @@ def parse_at(text: str) -> tuple[float, str]:
         t = float(at)
     except ValueError:
         t = None
-    if t is None or not sep or not command:
-        raise argparse.ArgumentTypeError("want SECONDS=COMMAND")
+    if t is None or not (t >= 0 and math.isfinite(t)) or not sep or not command:
+        raise argparse.ArgumentTypeError(f"want SECONDS=COMMAND, SECONDS >= 0, got {text!r}")
     return t, command
 
 

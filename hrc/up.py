@@ -38,7 +38,7 @@ from common.bus import query_health, zenoh_config
 from common.messages import DEFAULT_CELL, SERVICES, Health, Keys
 from common.procs import child_env, source_root
 from core.params import MODEL_NAMES
-from hrc import motion_metrics, plan, progress, zenohcfg
+from hrc import argcheck, motion_metrics, plan, progress, zenohcfg
 from hrc.cellwatch import CellWatch
 from hrc.summary import RunFacts, build_summary, fault_effect, print_summary
 from hrc.supervise import Managed
@@ -52,6 +52,17 @@ SETTLE_S = 0.5  # before RSI_ON: let the wrench stream settle into the controlle
 DRILL_TIMEOUT_S = 10.0
 EXIT_OK, EXIT_FAILED, EXIT_REFUSED, EXIT_NOT_ALIVE = 0, 1, 2, 3
 EXIT_SIGNAL_BASE = 128  # stopped by signal N: exit 128 + N, as a shell reports it
+ARM_STIFFNESS = argcheck.number(0.0, 1e5, "N/m", lo_open=True)  # relaxed ~100-300, braced ~1000-2000
+
+
+def cell_name(text: str) -> str:
+    """A cell name: one Zenoh key chunk (no '/', no wildcard or '$', not empty), as Keys wants it."""
+    try:
+        Keys(text)
+    except ValueError:
+        want = "want one key chunk without '/', '*', '$', '?', '#'"
+        raise argparse.ArgumentTypeError(f"{want}, got {text!r}") from None
+    return text
 
 
 class Cell:
@@ -240,6 +251,21 @@ class Cell:
         }
 
 
+def summary_refusal(args: argparse.Namespace) -> str | None:
+    """Why --summary FILE could not be written at the end, or None: its directory must exist or lie
+    inside the run directory (--out, created by hrc up), and be writable."""
+    if not args.summary:
+        return None
+    target = Path(args.summary).resolve()
+    if args.out and target.parent.is_relative_to(Path(args.out).resolve()) and not target.is_dir():
+        return None  # the run directory is created (and checked by --out's own check)
+    try:
+        argcheck.writable_file(args.summary)
+    except argparse.ArgumentTypeError as exc:
+        return f"argument --summary: {exc}"
+    return None
+
+
 def write_configs(run_dir: Path, data: dict[str, dict]) -> dict[str, Path]:
     """Write each service's YAML into the run dir; returns service -> path."""
     out = {}
@@ -250,10 +276,62 @@ def write_configs(run_dir: Path, data: dict[str, dict]) -> dict[str, Path]:
     return out
 
 
+RUN_FILE = "run.json"  # in the run dir while and after it runs: who runs it, its cell, endpoint, credentials
+LEFTOVERS = ("go", "sim-report.json", "robot-trace.csv", "figure.png", RUN_FILE)
+"""What a run leaves in its directory that would mislead the next one there (the go file starts the
+robot stand-in at once); removed before a run reuses the directory. Recordings are kept (a run
+takes only the files written since it started)."""
+
+
+def live_pid(run_dir: Path) -> int | None:
+    """The pid of the hrc up that runs in ``run_dir`` now (its run.json, a live process), or None."""
+    try:
+        pid = int(json.loads((run_dir / RUN_FILE).read_text())["pid"])
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    argv = cmdline.split(b"\0")
+    return pid if pid != os.getpid() and b"up" in argv and any(b"hrc" in a for a in argv) else None
+
+
+def clear_last_run(run_dir: Path) -> list[str]:
+    """Remove what an earlier run left in ``run_dir`` (LEFTOVERS, its logs); the names removed."""
+    gone = []
+    for name in LEFTOVERS:
+        f = run_dir / name
+        if f.is_file():
+            f.unlink()
+            gone.append(name)
+    logs = run_dir / "logs"
+    old = sorted(logs.glob("*")) if logs.is_dir() else []
+    for f in old:
+        if f.is_file():
+            f.unlink()
+    if old:
+        gone.append("logs/")
+    return gone
+
+
+def write_run_file(p: plan.Plan, own_zenoh: str) -> None:
+    """run.json: what tools need to find this run's cell (hrc monitor --run DIR and the like)."""
+    info = {"pid": os.getpid(), "cell": p.cell, "endpoint": p.endpoint, "zenoh": own_zenoh,
+            "started_unix": round(time.time(), 3), "sim": p.sim}
+    (p.run_dir / RUN_FILE).write_text(json.dumps(info, indent=2))
+
+
 def prepare(args: argparse.Namespace) -> tuple[Path, dict[str, Path], dict[str, Path]] | int:
     """The run dir, its Zenoh configs and the service configs; or an exit code if impossible."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.out or Path.cwd() / "out" / f"run-{stamp}").resolve()
+    pid = live_pid(run_dir)
+    if pid is not None:
+        print(f"hrc up: error: argument --out: {run_dir} is the run directory of an hrc up still running "
+              f"(pid {pid}); give another --out", file=sys.stderr)
+        return EXIT_REFUSED
+    gone = clear_last_run(run_dir) if run_dir.is_dir() else []
+    if gone and not args.quiet:
+        print(f"hrc up: {run_dir} held an earlier run: removed its {', '.join(gone)} first "
+              "(its recordings are kept; this run's are the files written from now on)")
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "logs").mkdir(exist_ok=True)
     if args.zenoh_dir:  # an installation's own configs and certificates (deploy/zenoh/ as mounted)
@@ -281,12 +359,17 @@ def run(args: argparse.Namespace) -> int:
     if refusal:
         print(f"hrc up: {refusal}", file=sys.stderr)
         return EXIT_REFUSED
+    refusal = plan.drill_refusal(args) or summary_refusal(args)
+    if refusal:
+        print(f"hrc up: error: {refusal}", file=sys.stderr)
+        return EXIT_REFUSED
     prepared = prepare(args)
     if isinstance(prepared, int):
         return prepared
     run_dir, zconf, configs = prepared
     own_zenoh = str(args.zenoh or zconf[zenohcfg.MONITOR])
     p = plan.make_plan(args, run_dir, zconf, plan.pick_ports(), configs)
+    write_run_file(p, own_zenoh)
     say = print if not args.quiet else (lambda *a, **k: None)
     cell = Cell(p, child_env(source_root(), die_with_parent=True), say, args)
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -465,28 +548,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", default="default", choices=simcell.SCENARIOS,
                    help="operator scenario (default: push, drag, release, reverse, wall approach)")
     p.add_argument("--model", default="proposed", choices=MODEL_NAMES)
-    p.add_argument("--arm-stiffness", type=float, default=None, metavar="N_PER_M",
+    p.add_argument("--arm-stiffness", type=ARM_STIFFNESS, default=None, metavar="N_PER_M",
                    help="operator: a closed-loop arm of this stiffness dragging 0.2 m and back (no script)")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=argcheck.positive_seconds, default=None,
                    help="seconds to run (default: the scenario's length)")
     p.add_argument("--summary", metavar="FILE", help="also write the summary as JSON here")
-    p.add_argument("--out", metavar="DIR", help="run directory (default: ./out/run-<time>)")
-    p.add_argument("--cell", default=DEFAULT_CELL)
+    p.add_argument("--out", metavar="DIR", type=argcheck.usable_dir,
+                   help="run directory (default: ./out/run-<time>); an earlier run's go file, report, "
+                        "trace and logs there are removed first; refused while another hrc up runs in it")
+    p.add_argument("--cell", default=DEFAULT_CELL, type=cell_name)
     p.add_argument("--zenoh-mode", choices=("peer", "client"), default="peer",
                    help="services as Zenoh peers (direct links, the default) or clients of the router")
-    p.add_argument("--router", metavar="ENDPOINT", help="use this Zenoh router instead of an embedded one")
-    p.add_argument("--zenoh-dir", metavar="DIR",
+    p.add_argument("--router", metavar="ENDPOINT", type=argcheck.endpoint,
+                   help="use this Zenoh router instead of an embedded one")
+    p.add_argument("--zenoh-dir", metavar="DIR", type=argcheck.existing_dir,
                    help="Zenoh configs <identity>.json5 of an installation (e.g. deploy/zenoh as mounted, "
                         "with its certificates); default: development certificates and configs for this run")
-    p.add_argument("--zenoh", metavar="FILE",
+    p.add_argument("--zenoh", metavar="FILE", type=argcheck.existing_file,
                    help="Zenoh config of hrc up's own read-only session (default: the monitor's)")
-    p.add_argument("--config-dir", metavar="DIR",
+    p.add_argument("--config-dir", metavar="DIR", type=argcheck.existing_dir,
                    help="service configs <service>.yaml (default: the simulated cell's)")
     p.add_argument("--rsi-bind", metavar="HOST:PORT",
                    help="real robot: robot_gw's RSI address (no stand-ins)")
     p.add_argument("--sensor", metavar="HOST", help="real sensor: the ATI's address (no stand-ins)")
     p.add_argument("--no-plot", action="store_true", help="skip the plot of the recording")
-    p.add_argument("--recordings", metavar="DIR",
+    p.add_argument("--recordings", metavar="DIR", type=argcheck.usable_dir,
                    help="where the recorder writes its MCAP files (default: <run dir>/recordings)")
     p.add_argument("--at", action="append", default=[], type=plan.parse_at, metavar="SECONDS=COMMAND",
                    help="fault drill: run a shell COMMAND that many seconds after RSI_ON (repeatable), "
@@ -503,13 +589,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--wrap", action="append", default=[], type=plan.parse_wrap, metavar="SERVICE=COMMAND",
                    help="run SERVICE under a wrapper that execs it (env VAR=..., taskset, faketime, "
                         "strace), e.g. to give one service a stepped clock")
-    p.add_argument("--router-listen", action="append", default=[], metavar="ENDPOINT",
+    p.add_argument("--router-listen", action="append", default=[], metavar="ENDPOINT", type=argcheck.endpoint,
                    help="extra listen endpoint of the embedded router (for other hosts)")
     p.add_argument("--kill", action="append", default=[], type=plan.parse_kill, metavar="SERVICE@SECONDS",
                    help="fault drill: kill -9 SERVICE that many seconds after RSI_ON (repeatable); "
                         "it is restarted with back-off like any crash")
     p.add_argument("--quiet", action="store_true")
-    p.add_argument("--foxglove", type=int, metavar="PORT",
+    p.add_argument("--foxglove", type=argcheck.port, metavar="PORT",
                    help="serve the run live to Foxglove on ws://127.0.0.1:PORT (read-only; docs/FOXGLOVE.md)")
     p.set_defaults(func=run)
 

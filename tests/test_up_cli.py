@@ -35,7 +35,8 @@ def test_real_hardware_without_its_own_configs_is_refused(tmp_path: Path, extra:
 @pytest.mark.parametrize("bad", ["--kill=nobody@3", "--kill=controller", "--at=soon=true", "--netns=x"])
 def test_bad_drill_options_are_refused_by_the_parser(tmp_path: Path, bad: str) -> None:
     res = run("hrc", "up", "--out", str(tmp_path / "run"), bad, timeout=START_FLOOR_S)
-    assert res.returncode == 2 and "usage:" in res.stderr
+    assert res.returncode == 2 and "error: argument" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr
 
 
 def _children(pid: int) -> list[int]:

@@ -217,7 +217,7 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
         procs.append(ProcSpec("sim", python_argv(
             "sim.cell", "--gateway", f"127.0.0.1:{ports.rsi}", "--ati-port", str(ports.rdt),
             "--http-port", str(ports.http), "--scenario", args.scenario,
-            "--go-file", str(run_dir / "go"), "--report", str(run_dir / "sim-report.json"),
+            "--go-file", str(run_dir / "go"), "--linger", "--report", str(run_dir / "sim-report.json"),
             "--trace", str(run_dir / "robot-trace.csv"), "--cycle-ms", f"{spec.cycle.cycle_ms:g}",
             "--ipoc-step", str(spec.cycle.ipoc_per_cycle),
             *(["--arm-stiffness", str(args.arm_stiffness)] if args.arm_stiffness else []),

@@ -9,7 +9,7 @@ is printed only when no rule below fires. Each rule and its threshold:
 |---|---|---|
 | health | a service gave no health answer at the end, or reports a last error | health, error |
 | refusal | a service refused its config or arguments (exit 2) | refused |
-| crash, restart | any crash or restart (a kill -9 drill's own: kind drill) | crash, restart, drill |
+| crash, restart | a crash or restart no kill -9 drill explains (a drill: shown as such) | crash, restart |
 | RSI timeout | the robot stopped with an RSI timeout | rsi_timeout |
 | no cycles | the run ended without one RSI cycle (a real robot: counted from RSI_ON) | no_cycles |
 | robot stopped | a real robot's last packet came over ROBOT_SILENT_MAX_S (1 s) before the end | rsi_stopped |
@@ -22,12 +22,14 @@ is printed only when no rule below fires. Each rule and its threshold:
 | supervisor vetoes | more than HOLD_SHARE_MAX of cycles vetoed; every reason listed | timing, hold |
 | latch | the supervisor latched a stop | hold |
 | heartbeat gap | the supervisor published nothing for over HEARTBEAT_GAP_S (100 ms) | timing |
-| heartbeat lost | beats it published did not reach hrc up (skipped seq): a link on the way | link |
 | sensor | a sensor silence or stream restart after RSI_ON; lost over SENSOR_LOST_MAX_SHARE | sensor |
 | release drift | after a release the part moved on from rest, or never rested (sim/settle.py) | motion |
 | malformed input | any malformed message or datagram counted after RSI_ON | input |
 | recording | the recorder failed to write (a full disk) or missed samples; a file not salvaged | recording |
 | non-finite force | the controller's model was handed any non-finite force component (held at 0) | error |
+
+What hrc up itself missed (published heartbeats that did not reach it, heartbeats it received
+late) is no problem of the cell: ``observer_notes``, printed apart.
 
 Kind "timing" is what a loaded machine can cause by scheduling alone; tests that check function
 rather than timing ignore it (timing goals are benchmarks: bench/RESULTS.md).
@@ -35,6 +37,7 @@ rather than timing ignore it (timing goals are benchmarks: bench/RESULTS.md).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -133,6 +136,18 @@ def fault_effect(t_kill: float, name: str, trace: np.ndarray | None,
     return out
 
 
+KILL9 = -9  # the exit code a kill -9 drill leaves (subprocess: minus the signal)
+
+
+def unexpected_crashes(codes: list[int], drills: int) -> list[int]:
+    """The exit codes of ``codes`` that no kill -9 drill explains (each drill explains one -9)."""
+    out = list(codes)
+    for _ in range(drills):
+        if KILL9 in out:
+            out.remove(KILL9)
+    return out
+
+
 def _counters(h: Health | None) -> dict[str, int]:
     return dict(h.counters) if h is not None else {}
 
@@ -225,13 +240,15 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
     for s, codes in facts.crashes.items():
         if s in facts.refusals:
             continue
-        drill = s in facts.killed
-        add(Problem("drill" if drill else "crash", f"{s} crashed {len(codes)} time(s) (exit codes {codes})"
-                    + (" after the kill -9 drill" if drill else "")))
+        other = unexpected_crashes(codes, facts.killed.count(s))
+        if other:
+            drilled = " besides the kill -9 drill's" if s in facts.killed else ""
+            add(Problem("crash", f"{s} crashed {len(other)} time(s){drilled} (exit codes {other})"))
     for s, n in facts.restarts.items():
-        drill = s in facts.killed
-        add(Problem("drill" if drill else "restart", f"{s} was restarted {n} time(s)"
-                    + (" after the kill -9 drill" if drill else "")))
+        extra = n - facts.killed.count(s)  # the drill's own restart is the drill (shown as such)
+        if extra > 0:
+            drilled = " besides the kill -9 drill's" if s in facts.killed else ""
+            add(Problem("restart", f"{s} was restarted {extra} time(s){drilled}"))
     if fig["rsi_timeouts"]:
         error = facts.sim_report.get("kuka", {}).get("error", "")
         add(Problem("rsi_timeout", f"robot stopped with RSI timeout: {error}"))
@@ -264,8 +281,11 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
     if cycles and held > HOLD_SHARE_MAX * cycles:
         reasons = fig["hold_reasons"]
         kind = TIMING if set(reasons) <= set(TIMING_HOLDS) else "hold"
-        why = _reasons(reasons) or "no reason counted"
-        add(Problem(kind, f"robot_gw held the robot in {_share(held, cycles)} ({why})"))
+        # the reasons are robot_gw's counts over the run (a cycle without a new approval mostly goes
+        # on with the last one): what may have led to the holds, not a count of holds each
+        why = (f"; over the run robot_gw counted {_reasons(reasons)}, cycles that could lead to a hold"
+               if reasons else "; no reason counted")
+        add(Problem(kind, f"robot_gw held the robot (no correction) in {_share(held, cycles)}{why}"))
     vetoes = fig["safety"]["veto_reasons"]
     vetoed = sum(vetoes.values())
     if cycles and vetoed > HOLD_SHARE_MAX * cycles:
@@ -275,17 +295,10 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
         add(Problem("hold", f"the supervisor latched a stop {latches} time(s)"))
     gaps = facts.heartbeat_gaps
     own = [g["stamp_gap_s"] for g in gaps if g.get("stamp_gap_s", 0.0) > HEARTBEAT_GAP_S]
-    lost = [g for g in gaps if g.get("beats_missed", 0) > 0]
     if own:
         add(Problem(TIMING, f"{len(own)} gap(s) in the supervisor's heartbeat (by its own stamps: it "
                             f"published nothing) longer than {1000 * HEARTBEAT_GAP_S:.0f} ms (longest "
                             f"{1000 * max(own):.0f} ms)"))
-    if lost:
-        longest = max(g["to_unix"] - g["from_unix"] for g in lost)
-        add(Problem("link", f"{len(lost)} time(s) the supervisor's heartbeat did not reach hrc up although "
-                            f"it was published ({sum(g['beats_missed'] for g in lost)} beats missed, "
-                            f"longest {1000 * longest:.0f} ms): a link on the way failed (the router, "
-                            "hrc up's own link)"))
     rec = _counters(facts.health.get("recorder"))
     if rec.get("file_write_errors"):
         add(Problem("recording", f"the recorder could not write: {rec['file_write_errors']} failed write(s), "
@@ -317,6 +330,26 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
     return out
 
 
+def observer_notes(facts: RunFacts) -> list[str]:
+    """What hrc up itself missed while it watched: no problem of the cell (the cell's own counters
+    judge the cell), said apart so that a reader knows what the watch did not see."""
+    notes = []
+    lost = [g for g in facts.heartbeat_gaps if g.get("beats_missed", 0) > 0]
+    if lost:
+        longest = max(g["to_unix"] - g["from_unix"] for g in lost)
+        notes.append(f"{len(lost)} time(s) the supervisor's heartbeat did not reach hrc up although it was "
+                     f"published ({sum(g['beats_missed'] for g in lost)} beats missed, longest "
+                     f"{1000 * longest:.0f} ms): hrc up's own link or scheduling, or the router; robot_gw's "
+                     "holds and rejections above judge whether the cell lost them too")
+    late = [g for g in facts.heartbeat_gaps if not g.get("beats_missed") and not g.get("supervisor_restarted")
+            and g.get("stamp_gap_s", 0.0) <= HEARTBEAT_GAP_S]
+    if late:
+        longest = max(g["to_unix"] - g["from_unix"] for g in late)
+        notes.append(f"{len(late)} time(s) heartbeats reached hrc up late though stamped on time (longest "
+                     f"wait {1000 * longest:.0f} ms): hrc up's own scheduling")
+    return notes
+
+
 def build_summary(facts: RunFacts, latches: int = 0) -> dict:
     """The run's figures and problems, as plain data (the --summary JSON)."""
     fig = figures(facts)
@@ -332,6 +365,7 @@ def build_summary(facts: RunFacts, latches: int = 0) -> dict:
         "refused": dict(facts.refusals),
         "problems": [p.text for p in found],
         "problems_by_kind": by_kind,
+        "observer_notes": observer_notes(facts),
         "stopped_by": facts.stopped_by,
         "stopped_while": facts.phase if facts.stopped_by else None,
         "ran_s": None if facts.ran_s is None else round(facts.ran_s, 2),
@@ -385,15 +419,8 @@ def print_summary(s: dict) -> None:
     t.add_row("force-sample to reply (robot_gw)", _lat(s["e2e_latency_ms"]))
     m = s.get("motion") or {}
     if m:
-        t.add_row("peak TCP speed", f"{1000 * m.get('peak_speed_mps', 0):.0f} mm/s")
-        for st in m.get("stops", []):
-            stop = "did not stop" if st["stop_time_s"] is None else f"{st['stop_time_s']:.2f} s"
-            t.add_row(f"stop after release at {st['at_s']:.1f} s",
-                      f"{stop} from {1000 * st['speed_at_release_mps']:.0f} mm/s")
-        xr = m.get("x_range_m", [0, 0])
-        for what, figure in settle.drift_rows(m):
+        for what, figure in motion_rows(m, s.get("pullback_delay_s", m.get("pullback_delay_s"))):
             t.add_row(what, figure)
-        t.add_row("x travel", f"{1000 * xr[0]:+.0f} to {1000 * xr[1]:+.0f} mm from the start")
     sf = s["safety"]
     t.add_row("supervisor",
               f"approved {sf['approved']}, vetoed {sf['vetoed']}, scaled (caps/walls) {sf['scaled']}")
@@ -402,13 +429,81 @@ def print_summary(s: dict) -> None:
         t.add_row("wall events", "; ".join(f"{w['axis']} {w['zone']} at {w['t_s']:.1f} s" for w in walls[:6]))
     if s["restarts"]:
         t.add_row("restarts", ", ".join(f"{k} x{v}" for k, v in s["restarts"].items()))
-    t.add_row("recording", s["recording"] or "none")
-    if s.get("plot"):
-        t.add_row("plot", s["plot"])
+    for what, figure in drill_rows(s):
+        t.add_row(what, figure)
+    t.add_row("recording", "see below" if s["recording"] else "none")
     con.print(t)
+    # paths whole, outside the table (a table cuts them at the terminal's width)
+    for what in ("run_dir", "recording", "plot"):
+        if path := s.get(what):
+            print(f"{what.replace('_', ' ')}: {path}")
+    if s.get("observer_notes"):
+        con.print("what hrc up itself missed (no problem of the cell):")
+        for n in s["observer_notes"]:
+            con.print(f"  - {n}")
     if s["problems"]:
         con.print("[yellow]what went wrong:[/yellow]")
         for p in s["problems"]:
             con.print(f"  - {p}")
     else:
         con.print("nothing went wrong.")
+
+
+AT_REST = (f"below {settle.REST_SPEED_MPS * 1000:g} mm/s and {math.degrees(settle.REST_RATE_RAD_PER_S):g} "
+           f"deg/s for {settle.REST_HOLD_S:g} s")
+"""The one definition of "at rest" the summary uses (sim/settle.py), stated once in its table."""
+
+
+def motion_rows(m: dict, pullback_delay_s: float | None = None) -> list[tuple[str, str]]:
+    """The robot stand-in's motion as rows: peak speed and rotation rate, each release with its rest
+    (one definition, AT_REST), the pullback delay where the scenario has a pull, the travel."""
+    rows = [("peak TCP speed", f"{1000 * m.get('peak_speed_mps', 0):.0f} mm/s"
+             + (f", peak rotation rate {m['peak_rate_deg_s']:.1f} deg/s" if "peak_rate_deg_s" in m else ""))]
+    releases = m.get("releases", [])
+    if releases:
+        rows.append(("at rest means", AT_REST))
+    for r in releases:
+        start = f"from {r['speed_at_release_mm_s']:.0f} mm/s, {r['rate_at_release_deg_s']:.1f} deg/s"
+        if r["rest_after_s"] is None:
+            rest = (f"not at rest within {r['watched_s']:.1f} s (at the end {r['speed_at_end_mm_s']:.1f} "
+                    f"mm/s, {r['rate_at_end_deg_s']:.2f} deg/s; moved {r['moved_mm']:.1f} mm, "
+                    f"{r['moved_deg']:.2f} deg)")
+        else:
+            rest = (f"at rest after {r['rest_after_s']:.2f} s, coasting {r['coast_mm']:.1f} mm, "
+                    f"{r['coast_deg']:.2f} deg; then drifted {r['drift_mm']:.2f} mm, "
+                    f"{r['drift_deg']:.3f} deg")
+        rows.append((f"release at {r['at_s']:.1f} s ({r['phase']})", f"{start}: {rest}"))
+    if pullback_delay_s is not None:
+        rows.append(("pullback delay", f"{pullback_delay_s:.2f} s from the pull to 1 mm off the wall"))
+    xr = m.get("x_range_m")
+    if xr:
+        rows.append(("x travel", f"{1000 * xr[0]:+.0f} to {1000 * xr[1]:+.0f} mm from the start"))
+    return rows
+
+
+def _braking(b: dict | None) -> str:
+    if not b:
+        return "braking not measured"
+    began, rest = b.get("braking_began_cycles"), b.get("at_rest_cycles")
+    if began is None and rest is None:
+        return f"from {1000 * b.get('speed_at_fault_mps', 0):.0f} mm/s: no braking seen"
+    return (f"from {1000 * b.get('speed_at_fault_mps', 0):.0f} mm/s braking began after {began} cycle(s), "
+            f"at rest after {rest} (budget {b.get('at_rest_budget_cycles')})")
+
+
+def drill_rows(s: dict) -> list[tuple[str, str]]:
+    """The fault drills of a run as table rows: what was done, and what the robot did (measured)."""
+    rows = []
+    for f in s.get("faults") or []:
+        at = f"at {f['at_s']:.2f} s" if f.get("at_s") is not None else ""
+        back = "not back" if f.get("back_after_s") is None else f"back after {f['back_after_s']:.2f} s"
+        again = f.get("resumed_after_s")
+        moving = "not moving again" if again is None else f"moving again after {again:.2f} s"
+        rows.append((f"drill: kill -9 {f['service']} {at}".strip(),
+                     f"{back}; {moving}; {_braking(f.get('braking'))}"))
+    for f in s.get("sensor_faults") or []:
+        what = f"drill: sensor {f.get('kind')} at {f.get('at_s', 0):.2f} s"
+        rows.append((what, _braking(f.get("braking"))))
+    for d in s.get("drills") or []:
+        rows.append((f"drill at {d['at_s']:.2f} s", f"{d['command']} (exit {d['rc']})"))
+    return rows

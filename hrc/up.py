@@ -50,6 +50,7 @@ ROUTER_WAIT_S = 10.0
 POLL_S = 0.05  # the run loop's period: restarts, drills, the end of the scenario
 SETTLE_S = 0.5  # before RSI_ON: let the wrench stream settle into the controller and supervisor
 DRILL_TIMEOUT_S = 10.0
+SIM_REPORT_WAIT_S = 5.0  # after asking the stand-ins to end the robot's run: at most this for its report
 EXIT_OK, EXIT_FAILED, EXIT_REFUSED, EXIT_NOT_ALIVE = 0, 1, 2, 3
 EXIT_SIGNAL_BASE = 128  # stopped by signal N: exit 128 + N, as a shell reports it
 ARM_STIFFNESS = argcheck.number(0.0, 1e5, "N/m", lo_open=True)  # relaxed ~100-300, braced ~1000-2000
@@ -90,7 +91,9 @@ class Cell:
         self.stop_request = threading.Event()  # set by SIGINT/SIGTERM (see on_signal)
         self.signal: int | None = None
         self.t_run: float | None = None  # monotonic time of RSI_ON
+        self.t_run_unix: float | None = None  # and its unix time (drills are said relative to it)
         self.t_end = 0.0  # monotonic time the run loop ended
+        self.t_health_unix: float | None = None  # when the last health answers were asked for
 
     def on_signal(self, signum: int, frame: object) -> None:
         """SIGINT/SIGTERM: ask the loops to end; the stop itself runs in the main flow."""
@@ -198,23 +201,31 @@ class Cell:
             a = self.args
             self.extras.on_go(simcell.scenario(a.scenario, a.duration) if "sim" in self.procs else None)
         t_run = self.t_run = time.monotonic()
+        self.t_run_unix = time.time()
         sim = self.procs.get("sim")
         while time.monotonic() - t_run < self.plan.limit_s and not self._ending():
             now = time.monotonic()
             self.run_drills(now - t_run)
             self.check(now)
-            if sim is not None and not sim.alive:
-                break
+            if sim is not None and (not sim.alive or self.plan.report_file.exists()):
+                break  # the robot's run is over (the sensor stand-in streams on until finish())
             self.stop_request.wait(POLL_S)
 
     def finish(self) -> None:
-        """End the robot's run (the stand-in writes its report), then ask every service's health."""
+        """End the robot's run (the stand-in writes its report) and ask every service's health while
+        the sensor stand-in still streams (its stop is no silence of the cell's); then stop it."""
         self.t_end = time.monotonic()
         sim = self.procs.get("sim")
+        if sim is not None and sim.alive and self.t_run is not None and not self.plan.report_file.exists():
+            self.plan.go_file.unlink(missing_ok=True)  # the robot stand-in ends its run, writes its report
+            deadline = time.monotonic() + SIM_REPORT_WAIT_S
+            while sim.alive and not self.plan.report_file.exists() and time.monotonic() < deadline:
+                time.sleep(POLL_S / 5)
+        if self.session is not None:
+            self.t_health_unix = time.time()
+            self.health = query_health(self.session, Keys(self.plan.cell))
         if sim is not None and sim.alive:
             sim.stop()
-        if self.session is not None:
-            self.health = query_health(self.session, Keys(self.plan.cell))
 
     def stop(self) -> None:
         """Stop every process in plan.STOP_ORDER; hrc up's session goes before the router."""
@@ -454,6 +465,7 @@ def summarise(cell: Cell, elapsed: float) -> dict:
             summary["problems"].append(text)
             summary["problems_by_kind"].setdefault("recording", []).append(text)
     summary["drills"] = cell.drills
+    summary["health_at_unix"] = None if cell.t_health_unix is None else round(cell.t_health_unix, 4)
     summary["heartbeat_gaps"] = cell.seen["heartbeat_gaps"]
     sensor_faults = sim_report.get("sensor_faults", [])
     if sensor_faults:  # the stand-in sensor's own faults: how the robot braked after each
@@ -467,6 +479,11 @@ def summarise(cell: Cell, elapsed: float) -> dict:
         summary["faults"] = [fault_effect(t, name, trace, alive_log) for t, name in cell.kill_log]
         for f, (t, _) in zip(summary["faults"], cell.kill_log, strict=True):  # braking, not a zero step
             f["braking"] = motion_metrics.braking_after(trace, t, p.spec.cycle.cycle_s, p.spec.limits.a_max)
+            f["at_s"] = None if cell.t_run_unix is None else round(t - cell.t_run_unix, 3)
+            if f["back_after_s"] is None:  # the drill's crash is expected; not coming back is not
+                text = f"{f['service']} did not come back after the kill -9 drill"
+                summary["problems"].append(text)
+                summary["problems_by_kind"].setdefault("drill", []).append(text)
     return summary
 
 

@@ -232,6 +232,14 @@ class SimCell:
         self.kuka.stop("stopped")
 
 
+def _end_when_gone(go_file: Path, stopper: Stopper, cell: SimCell) -> None:
+    """End the robot's run once ``go_file`` is removed (hrc up ending a run early: the sensor
+    stand-in streams on until SIGTERM); a thread, never a signal handler."""
+    while go_file.exists() and not stopper.wait(0.02):
+        pass
+    cell.stop()
+
+
 def _as_dict(rep: object) -> dict:
     import dataclasses
 
@@ -258,12 +266,12 @@ def speed_of(trace: np.ndarray, ts: float) -> np.ndarray:
 def motion_metrics(trace: np.ndarray, profile: profiles.AnyProfile, ts: float) -> dict:
     """Peak speed, path extent, and the stop time after every release (the push back to zero)."""
     if len(trace) == 0:
-        return {"peak_speed_mps": 0.0, "x_range_m": [0.0, 0.0], "stops": []}
+        return {"peak_speed_mps": 0.0, "peak_rate_deg_s": 0.0, "x_range_m": [0.0, 0.0], "stops": []}
     sp = speed_of(trace, ts)
     t = trace[:, 0]
     x0 = trace[0, 1]
     stops = []
-    for name, (a, b) in profiles.phases(profile).items():
+    for name, a, b in profiles.intervals(profile):  # each release on its own (soak repeats names)
         i0 = int(np.searchsorted(t, a))
         if i0 == 0 or i0 >= len(t) or abs(trace[i0 - 1, 4]) < 1e-9 or abs(trace[i0, 4]) > 1e-9:
             continue  # not a release: the force did not just drop to zero here
@@ -278,8 +286,10 @@ def motion_metrics(trace: np.ndarray, profile: profiles.AnyProfile, ts: float) -
                 break
         stops.append({"phase": name, "at_s": round(a, 3), "speed_at_release_mps": round(speed_at_release, 4),
                       "stop_time_s": None if stop_t is None else round(stop_t, 3)})
+    _, rate = settle.rates(trace, ts)
     return {
         "peak_speed_mps": round(float(sp.max()), 4),
+        "peak_rate_deg_s": round(math.degrees(float(rate.max())), 3),
         "x_range_m": [round(float(trace[:, 1].min() - x0), 4), round(float(trace[:, 1].max() - x0), 4)],
         "stops": stops,
     }
@@ -322,6 +332,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=None,
                     help="seconds to run (default: the scenario's length; soak: its length)")
     ap.add_argument("--go-file", type=Path, help="wait until this file exists before RSI_ON")
+    ap.add_argument("--linger", action="store_true",
+                    help="after the robot's run and its report, keep the sensor streaming until SIGTERM; "
+                         "with --go-file, removing that file ends the robot's run (hrc up: the sensor's "
+                         "silences are judged while it sends, not as it stops)")
     ap.add_argument("--report", type=Path, help="write the JSON report here")
     ap.add_argument("--noise", type=float, default=0.3, help="force noise, N (torque: a tenth, N m)")
     ap.add_argument("--trace", type=Path, help="write every cycle (time, IPOC, correction, RSol) as CSV")
@@ -363,12 +377,18 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         watcher = threading.Thread(target=lambda: (stopper.wait(), cell.stop()), daemon=True)
         watcher.start()
+        if args.linger and args.go_file is not None:  # the go file removed: the robot's run ends
+            threading.Thread(target=_end_when_gone, args=(args.go_file, stopper, cell), daemon=True).start()
         report = cell.run()
+        text = json.dumps(report, indent=2, default=float)
+        if args.report is not None:
+            args.report.write_text(text)
+        if args.linger:  # the sensor streams on after the robot's run, as a real one does
+            print("sim cell: robot run over, report written; the sensor streams until SIGTERM",
+                  file=sys.stderr, flush=True)
+            stopper.event.wait()
     finally:
         ati.stop()
-    text = json.dumps(report, indent=2, default=float)
-    if args.report is not None:
-        args.report.write_text(text)
     k = report["kuka"]
     print(f"sim cell: {k['cycles']} cycles, late {k['late']}, timeout {k['timed_out']}, "
           f"stopped: {k['stopped_reason']}", file=sys.stderr)

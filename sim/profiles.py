@@ -180,6 +180,21 @@ def phases(profile: AnyProfile) -> dict[str, tuple[float, float]]:
     return out
 
 
+def intervals(profile: AnyProfile) -> list[tuple[str, float, float]]:
+    """Every phase as it happens, in order: (name, start, end) in s; consecutive steps of one name are
+    one phase, a name used again later (soak's rounds) is a new one (``phases`` spans them all)."""
+    out: list[tuple[str, float, float]] = []
+    t = 0.0
+    for s in profile.steps:
+        end = t + s.ramp + s.hold
+        if out and out[-1][0] == s.name:
+            out[-1] = (s.name, out[-1][1], end)
+        else:
+            out.append((s.name, t, end))
+        t = end
+    return out
+
+
 def fig8(
     peak: float = 40.0,
     ramp: float = 1.0,

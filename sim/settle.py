@@ -83,7 +83,7 @@ def release_drift(trace: np.ndarray, profile: profiles.AnyProfile, ts: float) ->
         speed, rate = rates(trace, ts)
         t = trace[:, 0]
         need = max(1, round(REST_HOLD_S / ts))
-        for name, (a, b) in profiles.phases(profile).items():
+        for name, a, b in profiles.intervals(profile):  # each release on its own (soak repeats names)
             i0 = int(np.searchsorted(t, a))
             if i0 == 0 or i0 >= len(t) or trace[i0 - 1, 4] <= NO_PUSH or trace[i0, 4] > NO_PUSH:
                 continue  # not a release: the push did not just drop to zero here

@@ -56,6 +56,16 @@ def test_default_scenario_runs_with_no_timeout_and_reports_its_figures(tmp_path:
     for key in ("reply_latency_ms", "e2e_latency_ms"):
         assert set(s[key]) == {"p50", "p99", "max"} and 0 < s[key]["p50"] <= s[key]["p99"] <= s[key]["max"]
     assert not FUNCTIONAL_PROBLEMS & set(s["problems_by_kind"]), why
+    # the sensor stand-in streams on after the robot's run until the last health answer: its own stop
+    # is no silence of the run's (every default run used to list one)
+    run_dir = Path(s["run_dir"])
+    robot_done = (run_dir / "sim-report.json").stat().st_mtime
+    events = [json.loads(line) for line in (run_dir / "logs" / "sensor_gw.log").read_text().splitlines()
+              if line.startswith("{")]
+    stop_silences = [e for e in events if e.get("event") == "silence"
+                     and robot_done <= e["t"] < s["health_at_unix"]]
+    assert not stop_silences, why
+    assert "sim cell: robot run over, report written" in (run_dir / "logs" / "sim.log").read_text()
     if s["problems"]:
         print("NOTE: problems of a loaded machine:", s["problems"])
     # the scenario's wall approach: into the zone between the walls, never past the outer wall

@@ -75,9 +75,9 @@ CASES = [
     ("heartbeat late at hrc up only: hrc up's own scheduling, not the cell's",
      dict(heartbeat_gaps=[{"from_unix": 0.0, "to_unix": 0.4, "stamp_gap_s": 0.02, "beats_missed": 0}]),
      [], ""),
-    ("published beats that never reached hrc up: a link (a router kill), not the supervisor",
+    ("published beats that never reached hrc up: what the observer missed, no problem of the cell",
      dict(heartbeat_gaps=[{"from_unix": 0.0, "to_unix": 1.1, "stamp_gap_s": 0.0, "beats_missed": 54}]),
-     ["link"], "54 beats missed"),
+     [], ""),
     ("a restarted supervisor's first beat is no gap of its own",
      dict(heartbeat_gaps=[{"from_unix": 0.0, "to_unix": 2.0, "stamp_gap_s": 0.0, "beats_missed": 0,
                            "supervisor_restarted": True}]), [], ""),
@@ -89,8 +89,11 @@ CASES = [
     ("lost sensor records", dict(health=clean_health(sensor_gw={"lost": 4000})), ["sensor"], "4000 of"),
     ("a restart", dict(restarts={"controller": 1}, crashes={"controller": [1]}), ["crash", "restart"],
      "exit codes [1]"),
-    ("a drill's restart says so", dict(restarts={"controller": 1}, crashes={"controller": [-9]},
-                                       killed=["controller"]), ["drill", "drill"], "kill -9 drill"),
+    ("a drill's own crash and restart are the drill, no problem",
+     dict(restarts={"controller": 1}, crashes={"controller": [-9]}, killed=["controller"]), [], ""),
+    ("a crash besides the drill's is one",
+     dict(restarts={"controller": 2}, crashes={"controller": [-9, 1]}, killed=["controller"]),
+     ["crash", "restart"], "besides the kill -9 drill's (exit codes [1])"),
     ("a refusal", dict(refusals={"controller": "refusing to start: at `$.payload.mass`"},
                        health={}, ran_s=None, sim_report={}), ["refused"], "$.payload.mass"),
     ("a latch", dict(), ["hold"], "latched a stop 1 time(s)"),
@@ -204,3 +207,51 @@ def test_a_real_robot_is_counted_from_rsi_on_and_a_robot_that_stopped_early_is_a
     assert "rsi_stopped" in s["problems_by_kind"], s["problems"]
     on_to_the_end = clean_facts(**real, health=clean_health(robot_gw={"last_packet_age_ms": 4}))
     assert "rsi_stopped" not in build_summary(on_to_the_end)["problems_by_kind"]
+
+
+def test_what_hrc_up_missed_is_an_observer_note_apart_from_the_cells_problems() -> None:
+    gaps = [{"from_unix": 0.0, "to_unix": 1.1, "stamp_gap_s": 0.0, "beats_missed": 54},
+            {"from_unix": 3.0, "to_unix": 3.4, "stamp_gap_s": 0.02, "beats_missed": 0}]
+    s = build_summary(clean_facts(heartbeat_gaps=gaps))
+    assert s["problems"] == []
+    notes = s["observer_notes"]
+    assert len(notes) == 2 and "54 beats missed" in notes[0] and "hrc up's own scheduling" in notes[1]
+    assert build_summary(clean_facts())["observer_notes"] == []
+
+
+def test_a_hold_count_is_never_shown_beside_a_larger_count_of_holds_by_reason() -> None:
+    # the run: 813 holds, and 981 cycles without a new approval (most went on with the last)
+    s = build_summary(clean_facts(health=clean_health(robot_gw={"holds": 813, "no_new_command": 981})))
+    text = s["problems"][0]
+    assert "813 of 10000 cycles" in text and "no_new_command: 981" in text
+    assert "(no_new_command: 981" not in text  # not put as the reasons of the 813 holds
+    assert "could lead to a hold" in text
+
+
+def test_a_drill_is_shown_with_its_measured_result_and_not_as_a_problem() -> None:
+    s = build_summary(clean_facts(restarts={"controller": 1}, crashes={"controller": [-9]},
+                                  killed=["controller"]))
+    s["faults"] = [{"service": "controller", "at_s": 3.0, "back_after_s": 3.27, "resumed_after_s": 5.16,
+                    "braking": {"speed_at_fault_mps": 0.1, "braking_began_cycles": 1, "at_rest_cycles": 14,
+                                "at_rest_budget_cycles": 16}}]
+    assert s["problems"] == []
+    (what, figure), = summary.drill_rows(s)
+    assert what == "drill: kill -9 controller at 3.00 s"
+    assert "back after 3.27 s" in figure and "moving again after 5.16 s" in figure
+    assert "braking began after 1 cycle(s), at rest after 14" in figure
+    s["faults"][0].update(back_after_s=None, resumed_after_s=None)
+    assert "not back" in summary.drill_rows(s)[0][1]
+
+
+def test_the_motion_rows_use_one_definition_of_rest_and_show_rotation_and_the_pullback() -> None:
+    tilt = {"peak_speed_mps": 0.0, "peak_rate_deg_s": 14.2, "x_range_m": [0.0, 0.0], "releases": [
+        {"phase": "release after tilt", "at_s": 2.8, "watched_s": 4.0, "speed_at_release_mm_s": 0.2,
+         "rate_at_release_deg_s": 3.1, "speed_at_end_mm_s": 0.0, "rate_at_end_deg_s": 0.0, "moved_mm": 0.1,
+         "moved_deg": 1.2, "rest_after_s": 1.5, "coast_mm": 0.1, "coast_deg": 1.1, "drift_mm": 0.0,
+         "drift_deg": 0.01}]}
+    rows = dict(summary.motion_rows(tilt, pullback_delay_s=0.61))
+    assert "peak rotation rate 14.2 deg/s" in rows["peak TCP speed"]
+    assert rows["at rest means"] == summary.AT_REST and "0.1 deg/s" in summary.AT_REST
+    assert "3.1 deg/s: at rest after 1.50 s" in rows["release at 2.8 s (release after tilt)"]
+    assert rows["pullback delay"].startswith("0.61 s")
+    assert not any(k.startswith("stop after release") for k in rows)  # one definition of stopping

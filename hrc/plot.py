@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from common.messages import Intention
+from core.frames import increment_between
 from core.units import NS_PER_S
 from core.vectors import AXES
 
@@ -54,8 +55,11 @@ def _num(v: object) -> float:
 
 
 def extract(messages: Iterable[tuple[str, bytes, int]], axis: int) -> Series:
-    """Pick one axis out of (schema name, JSON data, publish time ns) records."""
+    """Pick one axis out of (schema name, JSON data, publish time ns) records. The robot's pose on
+    a rotation axis (rx ry rz, base frame, as the commands are) is its rotation about that base axis
+    since the first pose (core.frames.increment_between), not KUKA's A B C, which turn about z y x."""
     s = Series()
+    first: list[float] = []  # the first pose's A B C (rad)
     for name, data, t in messages:
         if name == "hrc.Wrench":
             m = json.loads(data)
@@ -74,8 +78,14 @@ def extract(messages: Iterable[tuple[str, bytes, int]], axis: int) -> Series:
             s.intention.append(int(intent[axis]) if len(intent) > axis else -1)
         elif name == "hrc.RobotState":
             m = json.loads(data)
+            pose = [_num(v) for v in m["pose"]]
+            if axis >= ROTATIONAL:  # A B C (about z, y, x): the base-frame rotation since the first pose
+                first = first or pose[ROTATIONAL:]
+                value = increment_between(first, pose[ROTATIONAL:])[axis - ROTATIONAL]
+            else:
+                value = pose[axis]
             s.pose_t.append(t)
-            s.pose.append(_num(m["pose"][axis]))
+            s.pose.append(value)
     return s
 
 

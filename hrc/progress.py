@@ -3,7 +3,8 @@
 - :func:`watch_commands`: the exact ``hrc monitor`` and ``hrc foxglove`` command lines for this run,
   with its router and the run's read-only (monitor) credentials file;
 - :class:`Progress`: one line, redrawn twice a second on a terminal only (phase of the scenario,
-  cycles, the fresh ratio and holds as robot_gw counts them, the TCP speed from the robot's poses).
+  cycles, the fresh ratio and holds as robot_gw counts them, the TCP speed from the robot's executed
+  steps over its own cycles, never from when the states arrived).
   When stdout is not a terminal nothing is drawn, so logs and pipes get only the summary.
 """
 
@@ -36,16 +37,38 @@ def watch_commands(cell: str, endpoint: str, monitor_conf: str | Path) -> list[s
             shlex.join(["hrc", "foxglove", *common, "--port", "8765"])]
 
 
+class StepSpeed:
+    """The TCP speed from the robot's executed steps: the mean length of the translation steps of the
+    last ``window`` cycles (RobotState.last_step, m per cycle) over the cycle time. Counted in the
+    robot's cycles, so states that reach hrc up late or bunched do not change it."""
+
+    def __init__(self, cycle_s: float, window: int) -> None:
+        self.cycle_s, self.window = cycle_s, max(1, window)
+        self.steps: dict[int, float] = {}  # IPOC -> step length, m
+
+    def add(self, ipoc: int, step_xyz: tuple[float, float, float] | list[float]) -> None:
+        """One robot state's executed step (a repeated IPOC counts once)."""
+        self.steps[ipoc] = math.hypot(*step_xyz)
+        while len(self.steps) > self.window:
+            del self.steps[min(self.steps)]
+
+    def mps(self) -> float | None:
+        """The speed in m/s (None before the first state)."""
+        if not self.steps:
+            return None
+        return sum(self.steps.values()) / len(self.steps) / self.cycle_s
+
+
 class Progress:
     """The live progress line: a robot-state subscriber and a 1 s health query of robot_gw."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, profile: profiles.Profile | None,
-                 out: TextIO = sys.stdout) -> None:
+                 out: TextIO = sys.stdout, cycle_s: float = 0.004) -> None:
         self.session, self.keys, self.out = session, keys, out
         self.phases = sorted(profiles.phases(profile).items(), key=lambda kv: kv[1][0]) if profile else []
         self.t0 = time.monotonic()
         self.lock = threading.Lock()
-        self.poses: list[tuple[float, tuple[float, float, float]]] = []
+        self.speed = StepSpeed(cycle_s, round(SPEED_WINDOW_S / cycle_s))
         self.health: Health | None = None
         self._stop = threading.Event()
         self._sub = session.declare_subscriber(keys.robot_state, self._on_state)
@@ -57,11 +80,8 @@ class Progress:
             s = decode(sample.payload.to_bytes(), RobotState)
         except (msgspec.DecodeError, msgspec.ValidationError):
             return
-        now = time.monotonic()
         with self.lock:
-            self.poses.append((now, tuple(s.pose[0:3])))
-            while self.poses and now - self.poses[0][0] > SPEED_WINDOW_S:
-                self.poses.pop(0)
+            self.speed.add(s.last_step_ipoc or s.ipoc, s.last_step[0:3])
 
     def phase(self, t: float) -> str:
         """The scenario's phase at ``t`` s after RSI_ON ("running" without a scenario)."""
@@ -74,12 +94,9 @@ class Progress:
         """The progress line now."""
         t = time.monotonic() - self.t0
         with self.lock:
-            poses = list(self.poses)
+            mps = self.speed.mps()
             h = self.health
-        speed = "-"
-        if len(poses) >= 2 and poses[-1][0] > poses[0][0]:
-            (ta, pa), (tb, pb) = poses[0], poses[-1]
-            speed = f"{math.dist(pa, pb) / (tb - ta) * MM_PER_M:6.1f} mm/s"
+        speed = "-" if mps is None else f"{mps * MM_PER_M:6.1f} mm/s"
         cycles = fresh = holds = "-"
         if h is not None:
             c = h.counters
@@ -116,11 +133,11 @@ class Progress:
 
 
 def start(session: zenoh.Session, keys: Keys, profile: profiles.Profile | None,
-          quiet: bool = False, out: TextIO = sys.stdout) -> Progress | None:
+          quiet: bool = False, out: TextIO = sys.stdout, cycle_s: float = 0.004) -> Progress | None:
     """A progress line when ``out`` is a terminal (and not quiet); None otherwise: nothing extra."""
     if quiet or not out.isatty():
         return None
-    return Progress(session, keys, profile, out)
+    return Progress(session, keys, profile, out, cycle_s)
 
 
 class RunExtras:
@@ -128,8 +145,9 @@ class RunExtras:
     in three places: at start (watch commands, the live Foxglove view), at RSI_ON, at the end."""
 
     def __init__(self, args: object, session: zenoh.Session, keys: Keys, endpoint: str,
-                 monitor_conf: str | Path, scene_from: str | Path | None, say: object) -> None:
-        self.session, self.keys = session, keys
+                 monitor_conf: str | Path, scene_from: str | Path | None, say: object,
+                 cycle_s: float = 0.004) -> None:
+        self.session, self.keys, self.cycle_s = session, keys, cycle_s
         self.quiet = bool(getattr(args, "quiet", False))
         self.progress: Progress | None = None
         self.live = None
@@ -146,7 +164,7 @@ class RunExtras:
 
     def on_go(self, profile: profiles.Profile | None) -> None:
         """RSI_ON: start the progress line (on a terminal only)."""
-        self.progress = start(self.session, self.keys, profile, self.quiet)
+        self.progress = start(self.session, self.keys, profile, self.quiet, cycle_s=self.cycle_s)
 
     def close(self) -> None:
         """Stop the progress line and the live view (before the session closes)."""

@@ -434,9 +434,11 @@ def print_summary(s: dict) -> None:
     t.add_row("recording", "see below" if s["recording"] else "none")
     con.print(t)
     # paths whole, outside the table (a table cuts them at the terminal's width)
-    for what in ("run_dir", "recording", "plot"):
+    for what in ("run_dir", "recording"):
         if path := s.get(what):
             print(f"{what.replace('_', ' ')}: {path}")
+    for path in s.get("plots") or ([s["plot"]] if s.get("plot") else []):
+        print(f"plot: {path}")
     if s.get("observer_notes"):
         con.print("what hrc up itself missed (no problem of the cell):")
         for n in s["observer_notes"]:

@@ -38,6 +38,7 @@ from common.bus import query_health, zenoh_config
 from common.messages import DEFAULT_CELL, SERVICES, Health, Keys
 from common.procs import child_env, source_root
 from core.params import MODEL_NAMES
+from core.vectors import AXES
 from hrc import argcheck, motion_metrics, plan, progress, zenohcfg
 from hrc.cellwatch import CellWatch
 from hrc.summary import RunFacts, build_summary, fault_effect, print_summary
@@ -131,7 +132,8 @@ class Cell:
         if self.args is not None:
             self.extras = progress.RunExtras(
                 self.args, self.session, Keys(self.plan.cell), self.plan.endpoint, own_zenoh,
-                self.plan.configs.get("cell"), self.say)  # the scene: the cell spec
+                self.plan.configs.get("cell"), self.say,  # the scene: the cell spec
+                cycle_s=self.plan.spec.cycle.cycle_s)
         deadline = time.monotonic() + READY_TIMEOUT_S
         while time.monotonic() < deadline and not set(SERVICES) <= self.watch.alive and not self._ending():
             self.check(time.monotonic(), quiet=True)
@@ -533,15 +535,22 @@ def recordings_since(rec_dir: Path, t_unix: float) -> list[Path]:
     return sorted(files, key=lambda f: (f.stat().st_mtime, f.name))
 
 
+PLOT_AXES = {"tilt": ("rx", "rz")}  # the axes a scenario moves (tilt turns the part about x and z); else x
+
+
 def draw_plot(summary: dict, args: argparse.Namespace) -> None:
     """The recording's figure beside the summary; a failure is a problem, not a crash."""
     try:
         from hrc.plot import draw, read_recording
 
-        png = Path(summary["run_dir"]) / "figure.png"
-        title = f"hrc up: {args.scenario}, {args.model} model"
-        draw(read_recording(Path(summary["recording"]), 0), 0, png, title)
-        summary["plot"] = str(png)
+        pngs = []
+        for i, axis in enumerate(PLOT_AXES.get(args.scenario, ("x",))):
+            png = Path(summary["run_dir"]) / ("figure.png" if i == 0 else f"figure-{axis}.png")
+            title = f"hrc up: {args.scenario}, {args.model} model, axis {axis}"
+            k = AXES.index(axis)
+            draw(read_recording(Path(summary["recording"]), k), k, png, title)
+            pngs.append(str(png))
+        summary["plot"], summary["plots"] = pngs[0], pngs
     except Exception as exc:
         summary["problems"].append(f"plot failed: {exc}")
 

@@ -193,3 +193,23 @@ def test_multi_profile_refuses_parts_that_do_not_share_a_timeline() -> None:
     m = profiles.MultiProfile(parts=(a, c))
     assert profiles.duration(m) == profiles.duration(a) and profiles.phases(m) == profiles.phases(a)
     assert profiles.wrench(m, 1.2) == [0.0, 0.0, 0.0, 1.0, 0.0, -2.0]
+
+
+def test_each_soak_round_is_judged_on_its_own_not_across_the_next_push() -> None:
+    # two rounds of push / release; the part moves 40 mm along x during each push and rests between:
+    # the drift after the first release must not include the second push (issue 19: 51.6 mm "drift")
+    one = [*profiles.push(25.0, ramp=0.0, hold=1.0, name="push"), *profiles.release(hold=2.0, name="release")]
+    prof = profiles.sequence(one, one, lead=0.0)
+    assert [(n, a, b) for n, a, b in profiles.intervals(prof)] == [
+        (profiles.QUIESCENCE, 0.0, 0.0), ("push", 0.0, 1.0), ("release", 1.0, 3.0), ("push", 3.0, 4.0),
+        ("release", 4.0, 6.0)]
+    assert profiles.phases(prof)["release"] == (1.0, 6.0)  # the by-name view spans both rounds
+
+    def x_of(t: float) -> float:
+        pushed = min(t, 1.0) + max(0.0, min(t, 4.0) - 3.0)  # seconds of pushing so far
+        return 1.2 + 0.04 * pushed
+
+    r = settle.release_drift(trace_of(prof, lambda t: 0.0, lambda t: (x_of(t), 0.0, 1.2)), prof, TS)
+    assert [x["at_s"] for x in r["releases"]] == [1.0, 4.0]
+    assert r["release_drift_mm"] == pytest.approx(0.0, abs=1e-6)
+    assert settle.drift_problems(r) == []

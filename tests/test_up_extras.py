@@ -13,6 +13,7 @@ import shlex
 import threading
 import time
 
+import pytest
 import zenoh
 
 from common.messages import Health, Keys, RobotState, encode
@@ -53,8 +54,9 @@ def test_progress_line_on_a_terminal(zenoh_hub: zenoh.Session, zenoh_client: zen
         while not stop.wait(0.004):
             i += 1
             pose = (1.2 + 0.0004 * i, 0.0, 1.2, 0.0, 0.0, math.pi)
-            zenoh_hub.put(keys.robot_state, encode(RobotState(seq=i, stamp_ns=time.time_ns(), ipoc=4 * i,
-                                                               pose=pose)))
+            zenoh_hub.put(keys.robot_state, encode(RobotState(
+                seq=i, stamp_ns=time.time_ns(), ipoc=4 * i, pose=pose, last_step=(0.0004, 0, 0, 0, 0, 0),
+                last_step_ipoc=4 * (i - 1))))
 
     master, slave = pty.openpty()
     out = os.fdopen(slave, "w")
@@ -78,4 +80,15 @@ def test_progress_line_on_a_terminal(zenoh_hub: zenoh.Session, zenoh_client: zen
         os.close(master)
     last = text.split("\r")[-1]
     assert "cycles    400" in last and "fresh  97.5 %" in last and "holds 10" in last, text[-400:]
-    assert "phase" in last and "mm/s" in last
+    assert "phase" in last and "speed  100.0 mm/s" in last, last  # the robot's steps, not arrival times
+
+
+def test_the_progress_speed_is_the_robots_steps_over_its_cycles_however_the_states_arrive() -> None:
+    speed = progress.StepSpeed(cycle_s=0.004, window=25)
+    assert speed.mps() is None
+    for ipoc in range(0, 400, 4):  # 100 states at once (a bunched delivery): 0.4 mm per 4 ms cycle
+        speed.add(ipoc, (0.0003, 0.0004, 0.0))  # 0.5 mm per cycle
+    assert speed.mps() == pytest.approx(0.125)  # 125 mm/s, not 100 states over no time
+    speed.add(396, (0.0, 0.0, 0.0))  # the same cycle again counts once
+    assert speed.mps() == pytest.approx(0.125 * 24 / 25)
+    assert len(speed.steps) == 25

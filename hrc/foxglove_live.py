@@ -27,6 +27,7 @@ import zenoh
 
 from common.bus import Stopper, zenoh_config
 from common.messages import DEFAULT_CELL, Keys
+from hrc import argcheck, findcell
 from services.recorder.config import RecorderConfig
 from services.recorder.scene import SceneParams, load_scene
 from services.recorder.writer import Transcoder
@@ -160,6 +161,7 @@ def start(session: zenoh.Session, cell: str, port: int, scene_from: str | Path |
 
 def run(args: argparse.Namespace) -> int:
     """``hrc foxglove``: serve a running cell until SIGINT or SIGTERM."""
+    findcell.apply(args, "hrc foxglove")
     try:
         Keys(args.cell)
     except ValueError as exc:
@@ -195,11 +197,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__)
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="the cell's router, e.g. tls/10.0.0.2:7447")
-    p.add_argument("--zenoh", metavar="FILE", help="Zenoh config with the monitor's credentials "
+    p.add_argument("--zenoh", metavar="FILE", type=argcheck.existing_file,
+                   help="Zenoh config with the monitor's credentials "
                    "(e.g. deploy/zenoh/monitor.json5, or <run dir>/zenoh/monitor.json5 of an hrc up run)")
-    p.add_argument("--cell", default=DEFAULT_CELL)
+    p.add_argument("--cell", default=None, help=f"the cell's name (default {DEFAULT_CELL})")
     p.add_argument("--mode", choices=("peer", "client"), default="client")
-    p.add_argument("--port", type=int, default=8765, help="WebSocket port on 127.0.0.1 (default 8765)")
+    findcell.add_options(p)
+    p.add_argument("--port", type=argcheck.port, default=8765,
+                   help="WebSocket port on 127.0.0.1 (default 8765)")
     p.add_argument("--scene", metavar="FILE",
                    help="the cell spec (cell.yaml), for the walls, payload and sensor mount in 3D")
     p.set_defaults(func=run)

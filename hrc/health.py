@@ -15,6 +15,7 @@ import zenoh
 
 from common.bus import query_one, zenoh_config
 from common.messages import DEFAULT_CELL, SERVICES, Health, Keys, decode
+from hrc import argcheck, findcell
 
 EXIT_OK, EXIT_UNHEALTHY, EXIT_UNREACHABLE = 0, 1, 2
 
@@ -55,15 +56,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``hrc health`` and ``python -m hrc.health``."""
     p.add_argument("service", nargs="?", choices=SERVICES, help="the service to ask")
     p.add_argument("--service", dest="service_opt", choices=SERVICES, help="same as the positional SERVICE")
-    p.add_argument("--cell", default=DEFAULT_CELL, help="cell name: keys live under hrc/<cell>/")
+    p.add_argument("--cell", default=None,
+                   help=f"cell name: keys live under hrc/<cell>/ (default {DEFAULT_CELL})")
     p.add_argument("--zenoh", metavar="FILE",
                    help="Zenoh client config (json5), e.g. deploy/zenoh/monitor.json5")
     p.add_argument("--connect", metavar="ENDPOINT", action="append", default=[],
                    help="the router's endpoint, e.g. tls/127.0.0.1:7447 (default: the config's)")
-    p.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for the answer")
+    p.add_argument("--timeout", type=argcheck.positive_seconds, default=2.0,
+                   help="seconds to wait for the answer")
+    findcell.add_options(p)
 
 
 def _func(args: argparse.Namespace) -> int:
+    findcell.apply(args, "hrc health")
     args.service = args.service or args.service_opt
     if not args.service:
         print("hrc health: name the service (positional SERVICE or --service)", file=sys.stderr)

@@ -45,6 +45,8 @@ from common.messages import (
 )
 from core.units import MS_PER_S, NS_PER_MS
 from core.vectors import AXES
+from hrc import argcheck, findcell
+from hrc.topic import cell_arg
 
 RATE_WINDOW_S = 2.0
 HEALTH_TIMEOUT_S = 3.0  # --once: how long the health query waits for all five (it ends when all answered)
@@ -228,6 +230,7 @@ def run(args: argparse.Namespace) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    findcell.apply(args, "hrc monitor")
     keys = Keys(args.cell)
     session = open_monitor_session(args)
     if isinstance(session, str):
@@ -271,12 +274,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("monitor", help="watch a running cell (read-only)", description=__doc__)
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint of the cell, e.g. tcp/10.0.0.2:7447 (repeatable)")
-    p.add_argument("--cell", default=DEFAULT_CELL)
-    p.add_argument("--zenoh", metavar="FILE", help="Zenoh configuration (json5), e.g. with credentials")
+    p.add_argument("--cell", default=None, type=cell_arg, help=f"the cell's name (default {DEFAULT_CELL})")
+    p.add_argument("--zenoh", metavar="FILE", type=argcheck.existing_file,
+                   help="Zenoh configuration (json5), e.g. with credentials")
     p.add_argument("--mode", choices=("peer", "client"), default=None)
-    p.add_argument("--connect-timeout", type=float, default=3.0, metavar="S",
+    findcell.add_options(p)
+    p.add_argument("--connect-timeout", type=argcheck.positive_seconds, default=3.0, metavar="S",
                    help="seconds to keep trying to reach the router before giving up (default 3)")
     p.add_argument("--once", action="store_true", help="take one snapshot and exit")
     p.add_argument("--json", action="store_true", help="with --once: print JSON for scripts")
-    p.add_argument("--window", type=float, default=2.0, help="with --once: seconds to listen (default 2)")
+    p.add_argument("--window", type=argcheck.positive_seconds, default=2.0,
+                   help="with --once: seconds to listen (default 2)")
     p.set_defaults(func=run)

@@ -39,7 +39,7 @@ from common.messages import DEFAULT_CELL, SERVICES, Health, Keys
 from common.procs import child_env, source_root
 from core.params import MODEL_NAMES
 from core.vectors import AXES
-from hrc import argcheck, motion_metrics, plan, progress, zenohcfg
+from hrc import argcheck, findcell, motion_metrics, plan, progress, zenohcfg
 from hrc.cellwatch import CellWatch
 from hrc.summary import RunFacts, build_summary, fault_effect, print_summary
 from hrc.supervise import Managed
@@ -289,22 +289,12 @@ def write_configs(run_dir: Path, data: dict[str, dict]) -> dict[str, Path]:
     return out
 
 
-RUN_FILE = "run.json"  # in the run dir while and after it runs: who runs it, its cell, endpoint, credentials
+RUN_FILE = findcell.RUN_FILE  # in the run dir while and after it runs: who, its cell, endpoint, credentials
+live_pid = findcell.live_pid
 LEFTOVERS = ("go", "sim-report.json", "robot-trace.csv", "figure.png", RUN_FILE)
 """What a run leaves in its directory that would mislead the next one there (the go file starts the
 robot stand-in at once); removed before a run reuses the directory. Recordings are kept (a run
 takes only the files written since it started)."""
-
-
-def live_pid(run_dir: Path) -> int | None:
-    """The pid of the hrc up that runs in ``run_dir`` now (its run.json, a live process), or None."""
-    try:
-        pid = int(json.loads((run_dir / RUN_FILE).read_text())["pid"])
-        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    argv = cmdline.split(b"\0")
-    return pid if pid != os.getpid() and b"up" in argv and any(b"hrc" in a for a in argv) else None
 
 
 def clear_last_run(run_dir: Path) -> list[str]:

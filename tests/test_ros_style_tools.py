@@ -14,6 +14,7 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 import zenoh
 
 from common.messages import (
@@ -121,6 +122,11 @@ def test_replay_into_a_monitor(tmp_path: Path) -> None:
                    "--cell", "played")
         hz = hrc("topic", "hz", "robot/state", "-n", "2", "--json", "--connect", endpoint, "--cell", "played")
         listed = hrc("topic", "list", "--json", "--window", "3", "--connect", endpoint, "--cell", "played")
+        field = hrc("topic", "echo", "robot/state", "-n", "1", "--field", "pose", "--connect", endpoint,
+                    "--cell", "played")
+        missing = hrc("topic", "echo", "robot/stat", "--timeout", "2", "--connect", endpoint,
+                      "--cell", "played")
+        nobody = hrc("topic", "list", "--window", "1", "--connect", endpoint, "--cell", "nobody")
     finally:
         code, err = stop(replay, lines)
     assert code == 0, err
@@ -136,7 +142,16 @@ def test_replay_into_a_monitor(tmp_path: Path) -> None:
     for line in lines:
         obj = json.loads(line)
         assert obj["key"] == "hrc/played/robot/state" and obj["type"] == "RobotState"
-        assert obj["message"]["pose"][1:] == [0.0, 1.2, 0.0, 0.0, 3.14159]
+        # the cell's units, as the summary's: mm and deg (3.14159 rad recorded), and the units said
+        assert obj["message"]["pose"][1:] == pytest.approx([0.0, 1200.0, 0.0, 0.0, 179.99985], abs=1e-4)
+        assert obj["units"]["pose"] == "mm, deg"
+    assert field.returncode == 0 and field.stdout.startswith("robot/state: RobotState ["), field.stdout
+    assert field.stdout.rstrip().endswith("[pose: mm, deg]") and "1200.0" in field.stdout, field.stdout
+    # nothing on a key: said, with what was heard instead, not a silent wait
+    assert missing.returncode == 3, missing.stderr
+    assert "nothing published on hrc/played/robot/stat within 2 s" in missing.stderr
+    assert "heard meanwhile:" in missing.stderr and "robot/state" in missing.stderr, missing.stderr
+    assert nobody.returncode == 3 and "nothing of cell 'nobody' heard" in nobody.stderr, nobody.stderr
     reports = [json.loads(x) for x in hz.stdout.splitlines()]
     assert hz.returncode == 0 and len(reports) == 2, hz.stderr
     assert reports[-1]["rate_hz"] > 50

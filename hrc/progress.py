@@ -1,7 +1,7 @@
 """What ``hrc up`` shows while it runs: the commands to watch the run, and a live progress line.
 
-- :func:`watch_commands`: the exact ``hrc monitor`` and ``hrc foxglove`` command lines for this run,
-  with its router and the run's read-only (monitor) credentials file;
+- :func:`watch_commands`: the exact ``hrc monitor`` and ``hrc foxglove`` command lines for this run
+  (``--run DIR``: its run.json names the router and the read-only (monitor) credentials file);
 - :class:`Progress`: one line, redrawn twice a second on a terminal only (phase of the scenario,
   cycles, the fresh ratio and holds as robot_gw counts them, the TCP speed from the robot's executed
   steps over its own cycles, never from when the states arrived).
@@ -30,8 +30,13 @@ REDRAW_S = 0.5
 SPEED_WINDOW_S = 0.1  # the speed is the distance over the last this many seconds of poses
 
 
-def watch_commands(cell: str, endpoint: str, monitor_conf: str | Path) -> list[str]:
-    """Command lines that watch this run from another terminal (read-only credentials)."""
+def watch_commands(cell: str, endpoint: str, monitor_conf: str | Path,
+                   run_dir: str | Path | None = None) -> list[str]:
+    """Command lines that watch this run from another terminal (read-only credentials): with the run
+    directory, ``--run DIR`` (its run.json holds the rest); else the cell, credentials and router."""
+    if run_dir is not None:
+        return [shlex.join(["hrc", "monitor", "--run", str(run_dir)]),
+                shlex.join(["hrc", "foxglove", "--run", str(run_dir), "--port", "8765"])]
     common = ["--cell", cell, "--zenoh", str(monitor_conf), "--connect", endpoint]
     return [shlex.join(["hrc", "monitor", *common, "--mode", "client"]),
             shlex.join(["hrc", "foxglove", *common, "--port", "8765"])]
@@ -146,12 +151,12 @@ class RunExtras:
 
     def __init__(self, args: object, session: zenoh.Session, keys: Keys, endpoint: str,
                  monitor_conf: str | Path, scene_from: str | Path | None, say: object,
-                 cycle_s: float = 0.004) -> None:
+                 cycle_s: float = 0.004, run_dir: str | Path | None = None) -> None:
         self.session, self.keys, self.cycle_s = session, keys, cycle_s
         self.quiet = bool(getattr(args, "quiet", False))
         self.progress: Progress | None = None
         self.live = None
-        for line in watch_commands(keys.cell, endpoint, monitor_conf):
+        for line in watch_commands(keys.cell, endpoint, monitor_conf, run_dir):
             say(f"hrc up: watch it: {line}")  # type: ignore[operator]
         port = getattr(args, "foxglove", None)
         if port is not None:

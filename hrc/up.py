@@ -133,7 +133,7 @@ class Cell:
             self.extras = progress.RunExtras(
                 self.args, self.session, Keys(self.plan.cell), self.plan.endpoint, own_zenoh,
                 self.plan.configs.get("cell"), self.say,  # the scene: the cell spec
-                cycle_s=self.plan.spec.cycle.cycle_s)
+                cycle_s=self.plan.spec.cycle.cycle_s, run_dir=self.plan.run_dir)
         deadline = time.monotonic() + READY_TIMEOUT_S
         while time.monotonic() < deadline and not set(SERVICES) <= self.watch.alive and not self._ending():
             self.check(time.monotonic(), quiet=True)

@@ -5,6 +5,7 @@ terminal (a real pseudo-terminal here) and reads a real robot-state stream."""
 from __future__ import annotations
 
 import io
+import json
 import math
 import os
 import pty
@@ -12,6 +13,7 @@ import select
 import shlex
 import threading
 import time
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -22,16 +24,25 @@ from hrc.cli import build_parser
 from sim import cell as simcell
 
 
-def test_watch_commands_are_exact_hrc_commands() -> None:
-    cmds = progress.watch_commands("cellz", "tls/127.0.0.1:7447", "/run/x/zenoh/monitor.json5")
+def test_watch_commands_are_exact_hrc_commands(tmp_path: Path) -> None:
+    conf = tmp_path / "zenoh" / "monitor.json5"
+    conf.parent.mkdir()
+    conf.write_text("{}")  # the parser checks that the credentials file exists
+    cmds = progress.watch_commands("cellz", "tls/127.0.0.1:7447", str(conf))
     parser = build_parser()
     for cmd in cmds:
         argv = shlex.split(cmd)
         assert argv[0] == "hrc"
         args = parser.parse_args(argv[1:])
-        assert args.cell == "cellz" and args.zenoh == "/run/x/zenoh/monitor.json5"
+        assert args.cell == "cellz" and args.zenoh == str(conf)
         assert args.connect == ["tls/127.0.0.1:7447"]
     assert [shlex.split(c)[1] for c in cmds] == ["monitor", "foxglove"]
+    # with the run directory: --run DIR, which names all of that (hrc/findcell.py)
+    (tmp_path / "run.json").write_text(json.dumps({"pid": 1, "cell": "cellz", "zenoh": str(conf),
+                                                   "endpoint": "tls/127.0.0.1:7447"}))
+    for cmd in progress.watch_commands("cellz", "tls/127.0.0.1:7447", str(conf), tmp_path):
+        args = parser.parse_args(shlex.split(cmd)[1:])
+        assert args.run == str(tmp_path)
 
 
 def test_no_progress_line_when_output_is_not_a_terminal(zenoh_client: zenoh.Session, cell: str) -> None:

@@ -161,7 +161,9 @@ def start(session: zenoh.Session, cell: str, port: int, scene_from: str | Path |
 
 def run(args: argparse.Namespace) -> int:
     """``hrc foxglove``: serve a running cell until SIGINT or SIGTERM."""
-    findcell.apply(args, "hrc foxglove")
+    run_dir = findcell.apply(args, "hrc foxglove")
+    if run_dir is not None and args.scene is None and (Path(run_dir) / "cell.yaml").is_file():
+        args.scene = str(Path(run_dir) / "cell.yaml")  # the run's walls, payload and mount, by default
     try:
         Keys(args.cell)
     except ValueError as exc:
@@ -206,5 +208,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=argcheck.port, default=8765,
                    help="WebSocket port on 127.0.0.1 (default 8765)")
     p.add_argument("--scene", metavar="FILE",
-                   help="the cell spec (cell.yaml), for the walls, payload and sensor mount in 3D")
+                   help="the cell spec (cell.yaml), for the walls, payload and sensor mount in 3D "
+                        "(default with --run or a live run found: that run's cell.yaml)")
     p.set_defaults(func=run)

@@ -4,6 +4,7 @@ credentials; with no options the newest live run under ./out is used, and the to
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import signal
 import subprocess
@@ -14,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from common import procs
+from common.procs import free_port
 from hrc import findcell
 from tests.procs import env
 
@@ -61,15 +63,46 @@ def test_monitor_and_topic_reach_a_live_run_by_its_directory_or_with_no_options(
         assert (run_dir / "go").exists(), "the cell never started"
         # no options, from the directory that holds ./out: the newest live run, and it says so
         mon = procs.run("hrc", "monitor", "--once", "--json", "--window", "1", cwd=tmp_path, env=env(),
-                        timeout=120)
+                        timeout=START_FLOOR_S)
         echo = procs.run("hrc", "topic", "echo", "robot/state", "-n", "1", "--json", "--run", str(run_dir),
-                         env=env(), timeout=120)
+                         env=env(), timeout=START_FLOOR_S)
+        port = free_port()
+        fox = procs.start("hrc", "foxglove", "--run", str(run_dir), "--port", str(port), env=env())
+        try:
+            topics = asyncio.run(asyncio.wait_for(_advertised(port, "cell1/foxglove/walls"), START_FLOOR_S))
+        finally:
+            procs.stop(fox)
     finally:
         up.send_signal(signal.SIGINT)
-        up.communicate(timeout=120)
+        up.communicate(timeout=START_FLOOR_S)
     assert mon.returncode == 0, mon.stdout + mon.stderr
     assert "using the live hrc up run in out/run-a" in mon.stderr, mon.stderr
     assert set(json.loads(mon.stdout)["alive"]) >= {"robot_gw", "controller"}
     assert echo.returncode == 0, echo.stderr
     msg = json.loads(echo.stdout)
     assert msg["type"] == "RobotState" and msg["message"]["pose"][0] > 1000.0  # mm: 1.2 m and on
+    # hrc foxglove --run: the run's walls (its cell.yaml) without --scene
+    assert "hrc/cell1/foxglove/walls" in topics and "hrc/cell1/robot/state" in topics, sorted(topics)
+
+
+async def _advertised(port: int, until: str) -> set[str]:
+    """The topics a Foxglove client is offered on ``port``, once one ending in ``until`` is."""
+    import websockets
+
+    deadline = time.monotonic() + START_FLOOR_S
+    while True:  # the server starts after hrc's import and the session: retry until it listens
+        try:
+            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                                          max_size=None)
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            await asyncio.sleep(0.5)
+    topics: set[str] = set()
+    async with ws:
+        while not any(t.endswith(until) for t in topics):
+            frame = await ws.recv()
+            if isinstance(frame, str) and json.loads(frame)["op"] == "advertise":
+                topics |= {c["topic"] for c in json.loads(frame)["channels"]}
+    return topics

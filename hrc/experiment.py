@@ -18,6 +18,7 @@ from rich.table import Table
 from core.admittance import MODELS
 from core.params import paper_preset
 from core.units import MM_PER_M
+from hrc import argcheck
 from hrc.experiments import calibrate, io, paper, plots, readings, robustness
 from sim import profiles
 from sim.operator import OperatorParams
@@ -62,23 +63,28 @@ def _common(p: argparse.ArgumentParser, models: bool = True) -> None:
     )
 
 
+NONNEG = argcheck.number(0.0)  # a stiffness, damping, lag, noise or time: finite, >= 0
+POSITIVE = argcheck.number(0.0, lo_open=True)  # a mass, distance or duration: finite, > 0
+
+
 def _closed_loop_options(p: argparse.ArgumentParser) -> None:
     arm, robot = robustness.STIFF_ARM, PlantParams()
-    p.add_argument("--k-h", type=float, default=arm.k_h, help=f"operator arm stiffness, N/m ({arm.k_h:g})")
-    p.add_argument("--b-h", type=float, default=arm.b_h, help=f"operator arm damping, N s/m ({arm.b_h:g})")
-    p.add_argument("--m-h", type=float, default=arm.m_h, help=f"operator hand mass, kg ({arm.m_h:g})")
+    p.add_argument("--k-h", type=NONNEG, default=arm.k_h, help=f"operator arm stiffness, N/m ({arm.k_h:g})")
+    p.add_argument("--b-h", type=NONNEG, default=arm.b_h, help=f"operator arm damping, N s/m ({arm.b_h:g})")
+    p.add_argument("--m-h", type=POSITIVE, default=arm.m_h, help=f"operator hand mass, kg ({arm.m_h:g})")
     p.add_argument(
         "--delay-cycles",
-        type=int,
+        type=argcheck.number(0, 1000, "cycles", integer=True),
         default=robot.delay_cycles,
         help=f"robot tracking delay, cycles ({robot.delay_cycles})",
     )
-    p.add_argument("--tau", type=float, default=robot.tau, help=f"robot tracking lag, s ({robot.tau:g})")
+    p.add_argument("--tau", type=NONNEG, default=robot.tau, help=f"robot tracking lag, s ({robot.tau:g})")
     p.add_argument(
-        "--distance", type=float, default=robustness.DragTask().distance, help="drag distance, m (0.3)"
+        "--distance", type=POSITIVE, default=robustness.DragTask().distance, help="drag distance, m (0.3)"
     )
-    p.add_argument("--move-s", type=float, default=robustness.DragTask().move_s, help="drag duration, s (2)")
-    p.add_argument("--noise", type=float, default=0.0, help="sensor force noise std, N (0)")
+    p.add_argument("--move-s", type=POSITIVE, default=robustness.DragTask().move_s,
+                   help="drag duration, s (2)")
+    p.add_argument("--noise", type=NONNEG, default=0.0, help="sensor force noise std, N (0)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (0)")
 
 
@@ -98,7 +104,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--peak-force",
         "--peak",
         dest="peak",
-        type=float,
+        type=argcheck.number(-1e4, 1e4, "N"),
         default=defaults["peak"],
         help=f"push force of the profile, N ({defaults['peak']:g}); also the reverse push unless --reverse",
     )
@@ -110,12 +116,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ("--reverse-duration", "reverse_duration", "s"),
     ):
         p.add_argument(
-            flag, type=float, default=defaults[key], help=f"profile {key}, {unit} ({defaults[key]:g})"
+            flag, type=NONNEG, default=defaults[key], help=f"profile {key}, {unit} ({defaults[key]:g})"
         )
-    p.add_argument("--reverse", type=float, default=None, help="reverse push, N (default: the peak force)")
+    p.add_argument("--reverse", type=argcheck.number(-1e4, 1e4, "N"), default=None,
+                   help="reverse push, N (default: the peak force)")
     p.add_argument(
         "--v-stop",
-        type=float,
+        type=POSITIVE,
         default=paper.metrics.V_STOP,
         help=f"speed below which the robot counts as stopped, m/s ({paper.metrics.V_STOP:g})",
     )
@@ -152,11 +159,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--b", type=_floats, default=None, help="comma list of dampings to sweep, N s/m")
     p.add_argument("--ratio", type=_floats, default=None, help="comma list of m/b to sweep, s")
     axis = paper_preset("proposed").axes[0]
-    p.add_argument("--b-d", type=float, default=axis.b_d, help=f"operating point damping ({axis.b_d:g})")
-    p.add_argument("--m-d", type=float, default=axis.m_d, help=f"operating point mass ({axis.m_d:g})")
+    p.add_argument("--b-d", type=POSITIVE, default=axis.b_d, help=f"operating point damping ({axis.b_d:g})")
+    p.add_argument("--m-d", type=POSITIVE, default=axis.m_d, help=f"operating point mass ({axis.m_d:g})")
     p.add_argument(
         "--margin",
-        type=float,
+        type=NONNEG,
         default=calibrate.MARGIN,
         help=f"required m/b margin above the line ({calibrate.MARGIN:g})",
     )

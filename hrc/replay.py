@@ -42,6 +42,7 @@ from common.messages import (
     encode,
 )
 from core.units import NS_PER_S
+from hrc import argcheck
 from services.recorder import iter_messages
 
 DEFAULT_CELL = "replay"
@@ -235,15 +236,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("replay", help="play a recording back onto Zenoh (like ros2 bag play)",
                        description=__doc__)
     p.add_argument("file", metavar="FILE.mcap")
-    p.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1: as recorded)")
+    p.add_argument("--rate", type=argcheck.number(0.0, 1000.0, lo_open=True), default=1.0,
+                   help="speed factor (default 1: as recorded)")
     p.add_argument("--cell", default=DEFAULT_CELL, help=f"cell name to play under (default {DEFAULT_CELL})")
     p.add_argument("--listen", default=DEFAULT_LISTEN, metavar="ENDPOINT",
                    help=f"the replay's own router, loopback only (default {DEFAULT_LISTEN})")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="play into this router instead (refused for a cell with live services)")
-    p.add_argument("--zenoh", metavar="FILE", help="with --connect: Zenoh config with credentials")
+    p.add_argument("--zenoh", metavar="FILE", type=argcheck.existing_file,
+                   help="with --connect: Zenoh config with credentials")
     p.add_argument("--loop", action="store_true", help="start again at the end")
-    p.add_argument("--wait", type=float, default=1.0, help="seconds before the first message (default 1)")
-    p.add_argument("--linger", type=float, default=0.0,
+    p.add_argument("--wait", type=argcheck.number(0.0, 3600.0, "s"), default=1.0,
+                   help="seconds before the first message (default 1)")
+    p.add_argument("--linger", type=argcheck.number(0.0, 1e6, "s"), default=0.0,
                    help="seconds to stay up after the end (tokens and health stay answerable)")
     p.set_defaults(func=run)

@@ -89,3 +89,28 @@ def test_a_reused_run_directory_is_cleared_of_the_last_runs_go_file_and_logs(tmp
     assert s["cycles"] > 100 and "restart" not in s["problems_by_kind"], s["problems"]
     info = json.loads((out / up.RUN_FILE).read_text())
     assert info["cell"] == "cell1" and info["endpoint"].startswith("tls/127.0.0.1:")
+
+
+OTHER_BAD = [  # the other documented commands: (argv, what the one line must name)
+    (["foxglove", "--port", "99999"], "--port: want an integer in [1, 65535]"),
+    (["monitor", "--connect-timeout", "-1"], "--connect-timeout"),
+    (["monitor", "--zenoh", "/nonexistent.json5"], "--zenoh: /nonexistent.json5: no such file"),
+    (["monitor", "--run", "/nonexistent"], "--run: /nonexistent: not an hrc up run directory"),
+    (["topic", "list", "--window", "-1"], "--window"),
+    (["topic", "echo", "robot/state", "-n", "-3"], "--count"),
+    (["topic", "hz", "robot/state", "--window", "0"], "--window"),
+    (["replay", "x.mcap", "--rate", "0"], "--rate"),
+    (["health", "robot_gw", "--timeout", "-1"], "--timeout"),
+    (["experiment", "robustness", "--out", "/tmp/x", "--k-h", "-5"], "--k-h: want a number in [0, inf)"),
+    (["experiment", "robustness", "--out", "/tmp/x", "--move-s", "0"], "--move-s"),
+    (["experiment", "paper", "--out", "/tmp/x", "--peak-force", "nan"], "--peak-force"),
+]
+
+
+@pytest.mark.parametrize(("argv", "named"), OTHER_BAD, ids=[" ".join(a) for a, _ in OTHER_BAD])
+def test_every_documented_command_refuses_a_bad_argument_in_one_line(argv: list[str], named: str) -> None:
+    res = run("hrc", *argv, timeout=START_FLOOR_S)
+    assert res.returncode == 2, res.stdout + res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert named in lines[0], lines[0]

@@ -231,12 +231,21 @@ def cmd_paper(args: argparse.Namespace) -> int:
             _num(m["reversal_rise_time_s"], fmt=".2f"),
         )
     console.print(table)
-    claims = Table(title="The paper's claims beside ours (metrics: docs/EXPERIMENTS.md)")
+    claims = Table(title="The paper's claims for its model beside ours (relative changes; metrics: "
+                         "docs/EXPERIMENTS.md)")
     for col in ("claim", "comparison", "paper", "ours", "metric"):
         claims.add_column(col, overflow="fold")
     for c in result["claims"]:
         claims.add_row(c["name"], c["comparison"], _pct(c["paper"]), _pct(c["ours"]), c["metric"])
     console.print(claims)
+    if result.get("project_models"):
+        own = Table(title="The project's own models on the same metrics (the paper claims nothing "
+                          "about them)")
+        for col in ("metric", "comparison", "ours"):
+            own.add_column(col, overflow="fold")
+        for c in result["project_models"]:
+            own.add_row(c["name"], c["comparison"], _pct(c["ours"]))
+        console.print(own)
     if args.readings:
         rd = result["reference_readings"]
         alt = Table(title="Readings of the reference model (docs/EXPERIMENTS.md)")

@@ -36,10 +36,14 @@ def test_paper_experiment_files_and_ordering(tmp_path: Path) -> None:
     claim = {(c["name"], c["comparison"]): c for c in res["claims"]}
     ours = claim[("stopping time", "proposed vs reference")]["ours"]
     assert ours == pytest.approx(stop["proposed"] / stop["reference"] - 1.0)
+    # the paper's claims stand beside the paper's model only; the project's guarded model apart
+    assert {c["comparison"].split()[0] for c in res["claims"]} == {"proposed"}
+    own = {(c["name"], c["comparison"]): c for c in res["project_models"]}
+    assert all("paper" not in c for c in res["project_models"])
     # the guarded model keeps the proposed model's promises in the paper's scenario
-    assert claim[("stopping time", "guarded vs reference")]["ours"] <= paper.PAPER_STOP_TIME_VS_REFERENCE
+    assert own[("stopping time", "guarded vs reference")]["ours"] <= paper.PAPER_STOP_TIME_VS_REFERENCE
     # and the proposed model's acceleration gain: eq. 8's mass, falling at once while accelerating
-    gain = claim[("acceleration-phase speed", "guarded vs fixed")]["ours"]
+    gain = own[("acceleration-phase speed", "guarded vs fixed")]["ours"]
     assert gain > 0.0
     assert gain >= claim[("acceleration-phase speed", "proposed vs fixed")]["ours"] - 1e-9
     assert res["models"]["guarded"]["m_max"] <= res["params"]["guarded"]["axes"][0]["m_max"]

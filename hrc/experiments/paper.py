@@ -67,11 +67,15 @@ def _rise_efficiency(ours: float | None, base: float | None) -> float | None:
     return base / ours - 1.0
 
 
-SUBJECTS: tuple[str, ...] = ("proposed", "guarded")
-"""The models the paper's claims are checked for: the paper's own and the project's guarded one."""
+SUBJECTS: tuple[str, ...] = ("proposed",)
+"""The models the paper's claims are checked for: the paper's own only. The project's guarded model
+gets the same comparisons apart (``project_models`` in the results), never beside the paper's figure:
+the paper claims nothing about it."""
+PROJECT_MODELS: tuple[str, ...] = ("guarded",)
 
 
-def claims(per_model: dict[str, dict[str, float | None]]) -> list[Claim]:
+def claims(per_model: dict[str, dict[str, float | None]],
+           subjects: tuple[str, ...] = SUBJECTS) -> list[Claim]:
     """The paper's three claims with our figures, for each subject model in the run."""
 
     def rel(metric: str, a: str, b: str) -> float | None:
@@ -80,7 +84,7 @@ def claims(per_model: dict[str, dict[str, float | None]]) -> list[Claim]:
         return metrics.relative_change(per_model[a][metric], per_model[b][metric])
 
     out: list[Claim] = []
-    for who in (s for s in SUBJECTS if s in per_model):
+    for who in (s for s in subjects if s in per_model):
         rise = None
         if "fixed" in per_model:
             rise = _rise_efficiency(
@@ -167,5 +171,8 @@ def run(
         "settings": {"v_stop_mps": v_stop, "loop": "open (scripted force, as the paper's Fig. 8)"},
         "models": per_model,
         "claims": [msgspec.to_builtins(c) for c in claims(per_model)],
+        # the project's own models on the same metrics: no paper figure beside them
+        "project_models": [{k: v for k, v in msgspec.to_builtins(c).items() if k != "paper"}
+                           for c in claims(per_model, PROJECT_MODELS)],
     }
     return result, traces

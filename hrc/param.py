@@ -27,17 +27,11 @@ from common.bus import zenoh_config
 from common.cell import load_service
 from common.config import ConfigError, read_mapping
 from common.messages import DEFAULT_CELL, Keys, ParamChange, decoder
-from hrc import zenohcfg
+from hrc import findcell, zenohcfg
 
 EXIT_OK, EXIT_REFUSED, EXIT_NO_ANSWER = 0, 2, 3
-CELL_FILE = "cell.json"  # in an hrc up run directory: the cell's name and its router's endpoint
 QUERY_TIMEOUT_S = 5.0
 SERVICES_WITH_PARAMS = ("controller",)
-
-
-def write_run_info(run_dir: Path, cell: str, endpoint: str) -> None:
-    """What ``--run DIR`` reads (hrc up writes it at start)."""
-    (run_dir / CELL_FILE).write_text(json.dumps({"cell": cell, "endpoint": endpoint}))
 
 
 class ChangeWatch:
@@ -89,10 +83,9 @@ def _session(args: argparse.Namespace, identity: str) -> tuple[zenoh.Session, Ke
     cell, connect, zfile = args.cell, list(args.connect), args.zenoh
     if args.run:
         run = Path(args.run)
-        try:
-            info = json.loads((run / CELL_FILE).read_text())
-        except (OSError, ValueError) as exc:
-            return f"--run {run}: no {CELL_FILE} of a running hrc up there ({exc})"
+        info = findcell.read_run(run)  # the run.json hrc up writes at start, as every tool reads it
+        if info is None:
+            return f"--run {run}: no {findcell.RUN_FILE} of an hrc up there"
         cell = info["cell"]
         connect = connect or [info["endpoint"]]
         zfile = zfile or str(run / "zenoh" / f"{identity}.json5")

@@ -38,7 +38,8 @@ from common.bus import query_health, zenoh_config
 from common.messages import DEFAULT_CELL, SERVICES, Health, Keys
 from common.procs import child_env, source_root
 from core.params import MODEL_NAMES
-from hrc import identify, motion_metrics, param, plan, progress, zenohcfg
+from core.vectors import AXES
+from hrc import argcheck, findcell, identify, motion_metrics, param, plan, progress, zenohcfg
 from hrc.cellwatch import CellWatch
 from hrc.summary import RunFacts, build_summary, fault_effect, print_summary
 from hrc.supervise import Managed
@@ -50,8 +51,20 @@ ROUTER_WAIT_S = 10.0
 POLL_S = 0.05  # the run loop's period: restarts, drills, the end of the scenario
 SETTLE_S = 0.5  # before RSI_ON: let the wrench stream settle into the controller and supervisor
 DRILL_TIMEOUT_S = 10.0
+SIM_REPORT_WAIT_S = 5.0  # after asking the stand-ins to end the robot's run: at most this for its report
 EXIT_OK, EXIT_FAILED, EXIT_REFUSED, EXIT_NOT_ALIVE = 0, 1, 2, 3
 EXIT_SIGNAL_BASE = 128  # stopped by signal N: exit 128 + N, as a shell reports it
+ARM_STIFFNESS = argcheck.number(0.0, 1e5, "N/m", lo_open=True)  # relaxed ~100-300, braced ~1000-2000
+
+
+def cell_name(text: str) -> str:
+    """A cell name: one Zenoh key chunk (no '/', no wildcard or '$', not empty), as Keys wants it."""
+    try:
+        Keys(text)
+    except ValueError:
+        want = "want one key chunk without '/', '*', '$', '?', '#'"
+        raise argparse.ArgumentTypeError(f"{want}, got {text!r}") from None
+    return text
 
 
 class Cell:
@@ -81,7 +94,9 @@ class Cell:
         self.stop_request = threading.Event()  # set by SIGINT/SIGTERM (see on_signal)
         self.signal: int | None = None
         self.t_run: float | None = None  # monotonic time of RSI_ON
+        self.t_run_unix: float | None = None  # and its unix time (drills are said relative to it)
         self.t_end = 0.0  # monotonic time the run loop ended
+        self.t_health_unix: float | None = None  # when the last health answers were asked for
 
     def on_signal(self, signum: int, frame: object) -> None:
         """SIGINT/SIGTERM: ask the loops to end; the stop itself runs in the main flow."""
@@ -122,7 +137,8 @@ class Cell:
         if self.args is not None:
             self.extras = progress.RunExtras(
                 self.args, self.session, Keys(self.plan.cell), self.plan.endpoint, own_zenoh,
-                self.plan.configs.get("cell"), self.say)  # the scene: the cell spec
+                self.plan.configs.get("cell"), self.say,  # the scene: the cell spec
+                cycle_s=self.plan.spec.cycle.cycle_s, run_dir=self.plan.run_dir)
         deadline = time.monotonic() + READY_TIMEOUT_S
         while time.monotonic() < deadline and not set(SERVICES) <= self.watch.alive and not self._ending():
             self.check(time.monotonic(), quiet=True)
@@ -192,25 +208,33 @@ class Cell:
             a = self.args
             self.extras.on_go(simcell.scenario(a.scenario, a.duration) if "sim" in self.procs else None)
         t_run = self.t_run = time.monotonic()
+        self.t_run_unix = time.time()
         sim = self.procs.get("sim")
         while time.monotonic() - t_run < self.plan.limit_s and not self._ending():
             now = time.monotonic()
             self.run_drills(now - t_run)
             self.check(now)
-            if sim is not None and not sim.alive:
-                break
+            if sim is not None and (not sim.alive or self.plan.report_file.exists()):
+                break  # the robot's run is over (the sensor stand-in streams on until finish())
             if self.identify is not None and self.identify.report is not None:
                 break  # identified (or refused) and at rest: the run is done
             self.stop_request.wait(POLL_S)
 
     def finish(self) -> None:
-        """End the robot's run (the stand-in writes its report), then ask every service's health."""
+        """End the robot's run (the stand-in writes its report) and ask every service's health while
+        the sensor stand-in still streams (its stop is no silence of the cell's); then stop it."""
         self.t_end = time.monotonic()
         sim = self.procs.get("sim")
+        if sim is not None and sim.alive and self.t_run is not None and not self.plan.report_file.exists():
+            self.plan.go_file.unlink(missing_ok=True)  # the robot stand-in ends its run, writes its report
+            deadline = time.monotonic() + SIM_REPORT_WAIT_S
+            while sim.alive and not self.plan.report_file.exists() and time.monotonic() < deadline:
+                time.sleep(POLL_S / 5)
+        if self.session is not None:
+            self.t_health_unix = time.time()
+            self.health = query_health(self.session, Keys(self.plan.cell))
         if sim is not None and sim.alive:
             sim.stop()
-        if self.session is not None:
-            self.health = query_health(self.session, Keys(self.plan.cell))
 
     def stop(self) -> None:
         """Stop every process in plan.STOP_ORDER; hrc up's session goes before the router."""
@@ -251,6 +275,21 @@ class Cell:
         }
 
 
+def summary_refusal(args: argparse.Namespace) -> str | None:
+    """Why --summary FILE could not be written at the end, or None: its directory must exist or lie
+    inside the run directory (--out, created by hrc up), and be writable."""
+    if not args.summary:
+        return None
+    target = Path(args.summary).resolve()
+    if args.out and target.parent.is_relative_to(Path(args.out).resolve()) and not target.is_dir():
+        return None  # the run directory is created (and checked by --out's own check)
+    try:
+        argcheck.writable_file(args.summary)
+    except argparse.ArgumentTypeError as exc:
+        return f"argument --summary: {exc}"
+    return None
+
+
 def write_configs(run_dir: Path, data: dict[str, dict]) -> dict[str, Path]:
     """Write each service's YAML into the run dir; returns service -> path."""
     out = {}
@@ -261,10 +300,52 @@ def write_configs(run_dir: Path, data: dict[str, dict]) -> dict[str, Path]:
     return out
 
 
+RUN_FILE = findcell.RUN_FILE  # in the run dir while and after it runs: who, its cell, endpoint, credentials
+live_pid = findcell.live_pid
+LEFTOVERS = ("go", "sim-report.json", "robot-trace.csv", "figure.png", RUN_FILE)
+"""What a run leaves in its directory that would mislead the next one there (the go file starts the
+robot stand-in at once); removed before a run reuses the directory. Recordings are kept (a run
+takes only the files written since it started)."""
+
+
+def clear_last_run(run_dir: Path) -> list[str]:
+    """Remove what an earlier run left in ``run_dir`` (LEFTOVERS, its logs); the names removed."""
+    gone = []
+    for name in LEFTOVERS:
+        f = run_dir / name
+        if f.is_file():
+            f.unlink()
+            gone.append(name)
+    logs = run_dir / "logs"
+    old = sorted(logs.glob("*")) if logs.is_dir() else []
+    for f in old:
+        if f.is_file():
+            f.unlink()
+    if old:
+        gone.append("logs/")
+    return gone
+
+
+def write_run_file(p: plan.Plan, own_zenoh: str) -> None:
+    """run.json: what tools need to find this run's cell (hrc monitor --run DIR and the like)."""
+    info = {"pid": os.getpid(), "cell": p.cell, "endpoint": p.endpoint, "zenoh": own_zenoh,
+            "started_unix": round(time.time(), 3), "sim": p.sim}
+    (p.run_dir / RUN_FILE).write_text(json.dumps(info, indent=2))
+
+
 def prepare(args: argparse.Namespace) -> tuple[Path, dict[str, Path], dict[str, Path]] | int:
     """The run dir, its Zenoh configs and the service configs; or an exit code if impossible."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(args.out or Path.cwd() / "out" / f"run-{stamp}").resolve()
+    pid = live_pid(run_dir)
+    if pid is not None:
+        print(f"hrc up: error: argument --out: {run_dir} is the run directory of an hrc up still running "
+              f"(pid {pid}); give another --out", file=sys.stderr)
+        return EXIT_REFUSED
+    gone = clear_last_run(run_dir) if run_dir.is_dir() else []
+    if gone and not args.quiet:
+        print(f"hrc up: {run_dir} held an earlier run: removed its {', '.join(gone)} first "
+              "(its recordings are kept; this run's are the files written from now on)")
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "logs").mkdir(exist_ok=True)
     if args.zenoh_dir:  # an installation's own configs and certificates (deploy/zenoh/ as mounted)
@@ -292,13 +373,17 @@ def run(args: argparse.Namespace) -> int:
     if refusal:
         print(f"hrc up: {refusal}", file=sys.stderr)
         return EXIT_REFUSED
+    refusal = plan.drill_refusal(args) or summary_refusal(args)
+    if refusal:
+        print(f"hrc up: error: {refusal}", file=sys.stderr)
+        return EXIT_REFUSED
     prepared = prepare(args)
     if isinstance(prepared, int):
         return prepared
     run_dir, zconf, configs = prepared
     own_zenoh = str(args.zenoh or zconf[zenohcfg.MONITOR])
     p = plan.make_plan(args, run_dir, zconf, plan.pick_ports(), configs)
-    param.write_run_info(run_dir, p.cell, p.endpoint)  # for hrc param --run DIR
+    write_run_file(p, own_zenoh)  # for every tool's --run DIR (hrc monitor, topic, foxglove, param)
     say = print if not args.quiet else (lambda *a, **k: None)
     cell = Cell(p, child_env(source_root(), die_with_parent=True), say, args)
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -410,6 +495,7 @@ def summarise(cell: Cell, elapsed: float) -> dict:
             summary["problems"].append(text)
             summary["problems_by_kind"].setdefault("recording", []).append(text)
     summary["drills"] = cell.drills
+    summary["health_at_unix"] = None if cell.t_health_unix is None else round(cell.t_health_unix, 4)
     summary["heartbeat_gaps"] = cell.seen["heartbeat_gaps"]
     sensor_faults = sim_report.get("sensor_faults", [])
     if sensor_faults:  # the stand-in sensor's own faults: how the robot braked after each
@@ -423,6 +509,11 @@ def summarise(cell: Cell, elapsed: float) -> dict:
         summary["faults"] = [fault_effect(t, name, trace, alive_log) for t, name in cell.kill_log]
         for f, (t, _) in zip(summary["faults"], cell.kill_log, strict=True):  # braking, not a zero step
             f["braking"] = motion_metrics.braking_after(trace, t, p.spec.cycle.cycle_s, p.spec.limits.a_max)
+            f["at_s"] = None if cell.t_run_unix is None else round(t - cell.t_run_unix, 3)
+            if f["back_after_s"] is None:  # the drill's crash is expected; not coming back is not
+                text = f"{f['service']} did not come back after the kill -9 drill"
+                summary["problems"].append(text)
+                summary["problems_by_kind"].setdefault("drill", []).append(text)
     return summary
 
 
@@ -472,15 +563,22 @@ def recordings_since(rec_dir: Path, t_unix: float) -> list[Path]:
     return sorted(files, key=lambda f: (f.stat().st_mtime, f.name))
 
 
+PLOT_AXES = {"tilt": ("rx", "rz")}  # the axes a scenario moves (tilt turns the part about x and z); else x
+
+
 def draw_plot(summary: dict, args: argparse.Namespace) -> None:
     """The recording's figure beside the summary; a failure is a problem, not a crash."""
     try:
         from hrc.plot import draw, read_recording
 
-        png = Path(summary["run_dir"]) / "figure.png"
-        title = f"hrc up: {args.scenario}, {args.model} model"
-        draw(read_recording(Path(summary["recording"]), 0), 0, png, title)
-        summary["plot"] = str(png)
+        pngs = []
+        for i, axis in enumerate(PLOT_AXES.get(args.scenario, ("x",))):
+            png = Path(summary["run_dir"]) / ("figure.png" if i == 0 else f"figure-{axis}.png")
+            title = f"hrc up: {args.scenario}, {args.model} model, axis {axis}"
+            k = AXES.index(axis)
+            draw(read_recording(Path(summary["recording"]), k), k, png, title)
+            pngs.append(str(png))
+        summary["plot"], summary["plots"] = pngs[0], pngs
     except Exception as exc:
         summary["problems"].append(f"plot failed: {exc}")
 
@@ -504,28 +602,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", default="default", choices=simcell.SCENARIOS,
                    help="operator scenario (default: push, drag, release, reverse, wall approach)")
     p.add_argument("--model", default="proposed", choices=MODEL_NAMES)
-    p.add_argument("--arm-stiffness", type=float, default=None, metavar="N_PER_M",
+    p.add_argument("--arm-stiffness", type=ARM_STIFFNESS, default=None, metavar="N_PER_M",
                    help="operator: a closed-loop arm of this stiffness dragging 0.2 m and back (no script)")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=argcheck.positive_seconds, default=None,
                    help="seconds to run (default: the scenario's length)")
     p.add_argument("--summary", metavar="FILE", help="also write the summary as JSON here")
-    p.add_argument("--out", metavar="DIR", help="run directory (default: ./out/run-<time>)")
-    p.add_argument("--cell", default=DEFAULT_CELL)
+    p.add_argument("--out", metavar="DIR", type=argcheck.usable_dir,
+                   help="run directory (default: ./out/run-<time>); an earlier run's go file, report, "
+                        "trace and logs there are removed first; refused while another hrc up runs in it")
+    p.add_argument("--cell", default=DEFAULT_CELL, type=cell_name)
     p.add_argument("--zenoh-mode", choices=("peer", "client"), default="peer",
                    help="services as Zenoh peers (direct links, the default) or clients of the router")
-    p.add_argument("--router", metavar="ENDPOINT", help="use this Zenoh router instead of an embedded one")
-    p.add_argument("--zenoh-dir", metavar="DIR",
+    p.add_argument("--router", metavar="ENDPOINT", type=argcheck.endpoint,
+                   help="use this Zenoh router instead of an embedded one")
+    p.add_argument("--zenoh-dir", metavar="DIR", type=argcheck.existing_dir,
                    help="Zenoh configs <identity>.json5 of an installation (e.g. deploy/zenoh as mounted, "
                         "with its certificates); default: development certificates and configs for this run")
-    p.add_argument("--zenoh", metavar="FILE",
+    p.add_argument("--zenoh", metavar="FILE", type=argcheck.existing_file,
                    help="Zenoh config of hrc up's own read-only session (default: the monitor's)")
-    p.add_argument("--config-dir", metavar="DIR",
+    p.add_argument("--config-dir", metavar="DIR", type=argcheck.existing_dir,
                    help="service configs <service>.yaml (default: the simulated cell's)")
     p.add_argument("--rsi-bind", metavar="HOST:PORT",
                    help="real robot: robot_gw's RSI address (no stand-ins)")
     p.add_argument("--sensor", metavar="HOST", help="real sensor: the ATI's address (no stand-ins)")
     p.add_argument("--no-plot", action="store_true", help="skip the plot of the recording")
-    p.add_argument("--recordings", metavar="DIR",
+    p.add_argument("--recordings", metavar="DIR", type=argcheck.usable_dir,
                    help="where the recorder writes its MCAP files (default: <run dir>/recordings)")
     p.add_argument("--at", action="append", default=[], type=plan.parse_at, metavar="SECONDS=COMMAND",
                    help="fault drill: run a shell COMMAND that many seconds after RSI_ON (repeatable), "
@@ -542,14 +643,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--wrap", action="append", default=[], type=plan.parse_wrap, metavar="SERVICE=COMMAND",
                    help="run SERVICE under a wrapper that execs it (env VAR=..., taskset, faketime, "
                         "strace), e.g. to give one service a stepped clock")
-    p.add_argument("--router-listen", action="append", default=[], metavar="ENDPOINT",
+    p.add_argument("--router-listen", action="append", default=[], metavar="ENDPOINT", type=argcheck.endpoint,
                    help="extra listen endpoint of the embedded router (for other hosts)")
     p.add_argument("--kill", action="append", default=[], type=plan.parse_kill, metavar="SERVICE@SECONDS",
                    help="fault drill: kill -9 SERVICE that many seconds after RSI_ON (repeatable); "
                         "it is restarted with back-off like any crash")
     identify.add_arguments(p)
     p.add_argument("--quiet", action="store_true")
-    p.add_argument("--foxglove", type=int, metavar="PORT",
+    p.add_argument("--foxglove", type=argcheck.port, metavar="PORT",
                    help="serve the run live to Foxglove on ws://127.0.0.1:PORT (read-only; docs/FOXGLOVE.md)")
     p.set_defaults(func=run)
 

@@ -8,9 +8,15 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from hypothesis import HealthCheck, settings
 
 from common.bus import zenoh_config
 from common.procs import free_port
+
+# A property test fails on its property, never on how long an example took on a loaded machine
+# (hypothesis' default 200 ms deadline and its too_slow check are timing floors: benchmarks measure time).
+settings.register_profile("hrc", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("hrc")
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"

@@ -100,8 +100,8 @@ def _axes_yaml(bad_axis: int, bad: str) -> str:
     [
         ("model: bogus\n", "$.model"),
         ("discretisation: rk4\n", "$.discretisation"),
-        ("ts: 0\n", "$.ts"),
-        ("ts: .nan\n", "$.ts"),
+        ("cycle_s: 0\n", "$.cycle_s"),
+        ("cycle_s: .nan\n", "$.cycle_s"),
         (_axes_yaml(2, "m_d: -1"), "$.axes[2].m_d"),
         (_axes_yaml(4, "b_min: 500"), "$.axes[4]"),
         (_axes_yaml(0, "alpha: 1.0"), "$.axes[0].alpha"),

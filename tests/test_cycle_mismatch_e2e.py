@@ -111,8 +111,9 @@ def test_safety_walls_vetoes_every_command_when_the_robot_states_run_at_another_
                 time.sleep(delay)
             ipoc += robot_cycle_ms  # a KUKA's IPOC counts ms
             now = time.time_ns()
-            pubs[0].put(encode(Wrench(seq=k + 1, stamp_ns=now, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0),
-                                      valid=True, recv_ns=now)))
+            noise = 0.05 * (-1) ** k  # a live sensor: its numbers move and its sample counter advances
+            pubs[0].put(encode(Wrench(seq=k + 1, stamp_ns=now, force=(noise, 0.0, 0.0),
+                                      torque=(0.0, 0.0, 0.0), valid=True, recv_ns=now, ft_sequence=k + 1)))
             pubs[1].put(encode(RobotState(seq=k + 1, stamp_ns=now, ipoc=ipoc, pose=(0.0,) * 6, recv_ns=now)))
             pubs[2].put(encode(MotionCommand(seq=k + 1, stamp_ns=now, ipoc=ipoc, delta=STEP,
                                              velocity=(0.0,) * 6, state_recv_ns=now)))

@@ -11,12 +11,15 @@ stop times, how far the robot went, how far it drifted after each release).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import faulthandler
 import json
+import math
 import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -46,14 +49,23 @@ START_POSE = (1200.0, 0.0, 1200.0, 0.0, 0.0, 180.0)  # mm, deg: tool pointing do
 
 
 SOAK_PERIOD_S = 6.0  # one soak round: push 1 s, release 2 s, reverse 1 s, release 2 s
+CONTINUOUS_ARM_N_PER_M = 300.0
+"""The continuous scenario's operator: a relaxed arm (sim/operator.py) dragging 0.2 m along x and
+back every 7 s, anchored to where the robot started, so it never drifts into a wall however long
+it runs (the compose sim profile runs it until stopped)."""
 
 
 def scenario(name: str, duration: float | None = None) -> profiles.AnyProfile:
     """Scripted operator forces along base x (N). 'default': push, drag, release, reverse, release,
     then a long push into the +x wall and a release; 'soak': push/release/reverse rounds for
     ``duration`` s (benchmarks); 'tilt': torques about base x and z that tilt and twist the part
-    and let go (profiles.tilt_and_twist)."""
+    and let go (profiles.tilt_and_twist); 'continuous': the closed-loop operator arm's drag, again
+    and again (sim.cell runs it until stopped unless ``duration`` is given; the profile itself is
+    quiescence, ``duration`` or one drag long, since the arm makes the force)."""
     p, r, v = profiles.push, profiles.release, profiles.reverse
+    if name == "continuous":
+        length = duration or CellArm(CONTINUOUS_ARM_N_PER_M).duration_s
+        return profiles.sequence(r(hold=length, name="operator arm drags along x and back"), lead=0.0)
     if name == "tilt":
         return profiles.tilt_and_twist()
     if name == "soak":
@@ -83,7 +95,7 @@ def scenario(name: str, duration: float | None = None) -> profiles.AnyProfile:
     raise ValueError(f"unknown scenario {name!r}: choose from {', '.join(SCENARIOS)}")
 
 
-SCENARIOS = ("default", "drag", "push", "hold", "soak", "pullback", "tilt")
+SCENARIOS = ("default", "drag", "push", "hold", "soak", "pullback", "tilt", "continuous")
 
 
 class SimCell:
@@ -108,6 +120,7 @@ class SimCell:
         self._pose = self.kuka.pose_si()
         self._physics: tuple[tuple[float, ...], np.ndarray, tuple[float, ...]] | None = None
         self._mount = physics.kuka_matrix(mount_abc)
+        self._stopping = False
         ati.wrench_at = self.sensor_wrench
 
     def human_wrench(self, t_rel: float) -> list[float]:
@@ -157,13 +170,41 @@ class SimCell:
         if t_rel >= self.stop_after:
             k.stop("scenario done")
 
-    def run(self) -> dict:
-        """Run the scenario to its end (or until stopped); returns the report."""
+    def run(self, rsi_on_again: Callable[[], bool] | None = None) -> dict:
+        """Run the scenario to its end (or until stopped); returns the report. After an RSITimeout,
+        ``rsi_on_again`` (if given) waits for RSI_ON as an operator restarting the robot's program
+        would; True starts a new RSI run from where the robot stands (:meth:`rearm`)."""
+        runs = 0
         try:
-            rep = self.kuka.run()
+            while True:
+                rep = self.kuka.run()
+                runs += 1
+                if not rep.timed_out or rsi_on_again is None or self._stopping:
+                    break
+                ended = time.monotonic()
+                if not rsi_on_again():
+                    break
+                self.rearm(time.monotonic() - ended)
         finally:
             self.cycles.close()
-        return self.summary(rep)
+        out = self.summary(rep)
+        out["rsi_runs"] = runs
+        return out
+
+    def rearm(self, off_s: float) -> None:
+        """A new RSI run after ``off_s`` s without one: the robot starts from the pose it was
+        commanded to (it came to rest there), its IPOC (a millisecond clock) ran on meanwhile, and
+        the scenario's time goes on (the operator did not wait)."""
+        old = self.kuka
+        o = old.opts
+        step = o.ipoc_step if o.ipoc_step is not None else max(1, round(o.cycle_s * 1000))
+        cycles_off = max(1, math.ceil(off_s / o.cycle_s))
+        opts = dataclasses.replace(o, start_pose=tuple(old.rsol), ipoc_start=old.ipoc + step * cycles_off)
+        self.kuka = KukaStandIn(opts, on_cycle=self._on_cycle)
+        self._rsol = tuple(self.kuka.rsol)
+        self._pose = self.kuka.pose_si()
+        if self._stopping:  # a stop that came while the new run was being made
+            self.kuka.stop("stopped")
 
     def summary(self, rep: object) -> dict:
         """Report of the KUKA stand-in plus what the motion looked like."""
@@ -175,6 +216,7 @@ class SimCell:
 
     def stop(self) -> None:
         """End the run early (SIGTERM)."""
+        self._stopping = True
         self.kuka.stop("stopped")
 
 
@@ -257,9 +299,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ati-port", type=int, default=49152, help="RDT UDP port of the sensor stand-in")
     ap.add_argument("--http-port", type=int, default=8080, help="HTTP port of the sensor stand-in")
     ap.add_argument("--rate-hz", type=float, default=1000.0, help="sensor output rate")
-    ap.add_argument("--scenario", default="default", choices=SCENARIOS)
+    ap.add_argument("--scenario", default="default", choices=SCENARIOS,
+                    help="continuous: the operator arm's drag again and again until stopped; with "
+                         "--go-file, RSI_ON again after an RSITimeout once the go file is back")
     ap.add_argument("--duration", type=float, default=None,
-                    help="seconds to run (default: the scenario's length; soak: its length)")
+                    help="seconds to run (default: the scenario's length; soak: its length; "
+                         "continuous: until stopped)")
     ap.add_argument("--go-file", type=Path, help="wait until this file exists before RSI_ON")
     ap.add_argument("--report", type=Path, help="write the JSON report here")
     ap.add_argument("--noise", type=float, default=0.3, help="force noise, N (torque: a tenth, N m)")
@@ -286,9 +331,21 @@ def main(argv: list[str] | None = None) -> int:
     kuka = KukaOptions(gateway=(host, int(port)), start_pose=START_POSE, poscorr_mm=2000.0,
                        poscorr_deg=90.0, lag_s=0.008, delay_cycles=1, cycle_s=args.cycle_ms / 1000.0,
                        ipoc_step=args.ipoc_step)
-    arm = None if args.arm_stiffness is None else CellArm(args.arm_stiffness, kuka.cycle_s)
-    cell = SimCell(kuka, ati, scenario(args.scenario, args.duration), stop_after=args.duration, arm=arm,
+    continuous = args.scenario == "continuous"
+    stiffness = CONTINUOUS_ARM_N_PER_M if continuous and args.arm_stiffness is None else args.arm_stiffness
+    arm = None if stiffness is None else CellArm(stiffness, kuka.cycle_s, loop=continuous)
+    stop_after = math.inf if continuous and args.duration is None else args.duration
+    cell = SimCell(kuka, ati, scenario(args.scenario, args.duration), stop_after=stop_after, arm=arm,
                    trace_path=args.trace)
+
+    def rsi_on_again() -> bool:
+        """Continuous: after an RSITimeout (robot_gw gone) wait for the go file again (RSI_ON)."""
+        print("sim cell: RSITimeout; waiting for RSI_ON again (the go file)", file=sys.stderr, flush=True)
+        while not args.go_file.exists() and not stopper.stopped:
+            time.sleep(0.02)
+        if not stopper.stopped:
+            print("sim cell: RSI_ON again", file=sys.stderr, flush=True)
+        return not stopper.stopped
     try:
         print(f"sim cell: sensor on udp {ati.rdt_port}, http {ati.http_port}", file=sys.stderr, flush=True)
         if args.go_file is not None:
@@ -298,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         watcher = threading.Thread(target=lambda: (stopper.wait(), cell.stop()), daemon=True)
         watcher.start()
-        report = cell.run()
+        report = cell.run(rsi_on_again if continuous and args.go_file is not None else None)
     finally:
         ati.stop()
     text = json.dumps(report, indent=2, default=float)

@@ -169,6 +169,13 @@ def drag_goal(
     return goal
 
 
+def looped(goal: Goal, period_s: float) -> Goal:
+    """``goal`` again and again, every ``period_s`` s (for a task that ends where it began, at rest)."""
+    if not (period_s > 0 and math.isfinite(period_s)):
+        raise ValueError(f"period_s must be positive and finite, got {period_s!r}")
+    return lambda t: goal(t % period_s)
+
+
 def drag_duration(
     move_s: float = 2.0, start_s: float = 0.5, dwell_s: float = 1.0, back: bool = True, settle_s: float = 1.0
 ) -> float:
@@ -180,13 +187,16 @@ class CellArm:
     """The closed-loop operator of the simulated cell (``hrc up --arm-stiffness``): one OperatorArm
     on base x dragging the handle ``distance`` m and back (drag_goal), from wherever the robot is
     at the first call (0.2 m stays inside the cell's x walls, 1.4 m inner edge from a 1.2 m start).
-    ``force(t, x)`` takes scenario time (s) and the robot's x (m) each cycle."""
+    ``force(t, x)`` takes scenario time (s) and the robot's x (m) each cycle. With ``loop`` the drag
+    starts again every ``duration_s`` s, for as long as the cell runs (the continuous scenario)."""
 
     def __init__(self, k_h: float, ts: float = 0.004, distance: float = 0.2, move_s: float = 2.0,
-                 start_s: float = 1.0, dwell_s: float = 1.0) -> None:
+                 start_s: float = 1.0, dwell_s: float = 1.0, loop: bool = False) -> None:
         self.params = OperatorParams(k_h=k_h)
         self.goal = drag_goal(distance, move_s, start_s, dwell_s, back=True)
         self.duration_s = drag_duration(move_s, start_s, dwell_s, back=True)
+        if loop:
+            self.goal = looped(self.goal, self.duration_s)
         self.ts = ts
         self._arm: OperatorArm | None = None
         self._x0 = 0.0
@@ -198,6 +208,11 @@ class CellArm:
             self._x0 = x_robot
             self._arm = OperatorArm(self.goal, self.params, ts=self.ts, axes=1)
             self._arm.reset(t)
+        x = [x_robot - self._x0]
+        # No cycle for a while (RSI was off: the robot stood still): the hand went on against the
+        # robot at rest, integrated a cycle at a time (one long step would make the stiff grip blow up).
+        while t - self._arm.t > 2 * self.ts:
+            self._arm.step(self._arm.t + self.ts, x)
         if t > self._arm.t:
-            self.last = float(self._arm.step(t, [x_robot - self._x0])[0])
+            self.last = float(self._arm.step(t, x)[0])
         return self.last

@@ -288,6 +288,7 @@ class HealthState:
         self.rates_hz: dict[str, float] = {}
         self.latency_ms: dict[str, dict[str, float]] = {}
         self.last_error = ""
+        self.scheduling = ""  # what the OS granted (common.runner.scheduling_now)
         self.ok = True
         self.seq = 0
         self.extra: Callable[[HealthState], None] | None = None  # refreshes fields on demand
@@ -321,6 +322,7 @@ class HealthState:
             counters=dict(self.counters),
             latency_ms={k: dict(v) for k, v in self.latency_ms.items()},
             last_error=self.last_error,
+            scheduling=self.scheduling,
         )
 
 

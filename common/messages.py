@@ -145,6 +145,9 @@ class Health(msgspec.Struct, frozen=True, tag="health", kw_only=True):
     counters: dict[str, int] = {}
     latency_ms: dict[str, dict[str, float]] = {}  # name -> {"p50": ..., "p99": ..., "max": ...}
     last_error: str = ""
+    # What the OS granted the service's cycle thread (its main thread before the cycle starts):
+    # "SCHED_FIFO 40", or "SCHED_OTHER nice 0 (SCHED_FIFO 40 asked: not permitted)" (common.runner)
+    scheduling: str = ""
 
 
 class Reply(msgspec.Struct, frozen=True, tag="reply", kw_only=True):

@@ -142,6 +142,7 @@ class Service:
         self.realtime = False  # SCHED_FIFO granted to the cycle thread
         self._session: zenoh.Session | None = None
         self._stack = contextlib.ExitStack()
+        self.health.scheduling = scheduling_now()
 
     @property
     def session(self) -> zenoh.Session:
@@ -154,6 +155,7 @@ class Service:
         with contextlib.ExitStack() as stack:  # on a failure here, what was opened is closed again
             if self.policy.nice:
                 self.niceness = os.nice(self.policy.nice)
+                self.health.scheduling = scheduling_now()
             if self.policy.switch_interval_s is not None:
                 sys.setswitchinterval(self.policy.switch_interval_s)
             self._session = stack.enter_context(zenoh.open(self.conf.zenoh))
@@ -216,6 +218,7 @@ class Service:
         if p.rt_priority is not None or p.cpu >= 0:
             note = bus.enter_realtime(p.rt_priority, p.cpu)
             self.realtime = p.rt_priority is not None and _fifo()
+        self.health.scheduling = scheduling_now(p.rt_priority)
         if p.gc in ("freeze", "manual"):
             gc.collect()
             gc.freeze()  # what start-up made is never scanned again: shorter collections
@@ -237,6 +240,26 @@ class Service:
     def stopped(self) -> bool:
         """True once SIGTERM or SIGINT came."""
         return self.stopper.stopped
+
+
+_POLICY_NAMES = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR",
+                 os.SCHED_BATCH: "SCHED_BATCH", os.SCHED_IDLE: "SCHED_IDLE"}
+
+
+def scheduling_now(asked: int | None = None) -> str:
+    """The calling thread's scheduling as the OS reports it, for health: "SCHED_FIFO 40", or
+    "SCHED_OTHER nice 0", followed by " (SCHED_FIFO 40 asked: not permitted)" where ``asked``
+    (a SCHED_FIFO priority) was not granted."""
+    try:
+        policy = os.sched_getscheduler(0)
+        priority = os.sched_getparam(0).sched_priority
+    except (OSError, AttributeError) as exc:
+        return f"unknown ({exc})"
+    name = _POLICY_NAMES.get(policy, f"policy {policy}")
+    text = f"{name} {priority}" if policy in (os.SCHED_FIFO, os.SCHED_RR) else f"{name} nice {os.nice(0)}"
+    if asked is not None and (policy != os.SCHED_FIFO or priority != asked):
+        text += f" (SCHED_FIFO {asked} asked: not permitted)"
+    return text
 
 
 def _fifo() -> bool:

@@ -14,12 +14,18 @@ The force-sample to approval latency is taken from the messages' own stamps (App
 the sample arrived), not from when the monitor got the message: the network to the monitor is
 not part of it. Across hosts the two stamps come from two clocks (keep them synchronised, PTP or
 chrony). The arrival age at the monitor is shown apart, labelled as such.
+
+The robot's motion is read from robot/state: TCP speed over the last SPEED_STATES states (by
+robot_gw's packet arrival stamps), the running counts of states and of braking states (a step
+robot_gw made without an approval). ``--json`` without ``--once`` prints one snapshot per line
+every ``--interval`` seconds until stopped, for scripts that follow the cell (scripts/compose-check.sh).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import signal
 import sys
@@ -40,13 +46,15 @@ from common.messages import (
     Intention,
     Keys,
     MotionCommand,
+    RobotState,
     SafetyStatus,
     Zone,
     decode_any,
 )
-from common.units import MS_PER_S, NS_PER_MS
+from common.units import MS_PER_S, NS_PER_MS, NS_PER_S
 
 RATE_WINDOW_S = 2.0
+SPEED_STATES = 25  # robot/state samples the speed is taken over (0.1 s at 4 ms)
 HEALTH_TIMEOUT_S = 3.0  # --once: how long the health query waits for all five (it ends when all answered)
 EXIT_OK, EXIT_UNHEALTHY, EXIT_UNREACHABLE, EXIT_NO_CELL = 0, 1, 2, 3
 E2E_SOURCE = "message stamps: ApprovedCommand.stamp_ns (safety_walls) - wrench_recv_ns (sensor_gw)"
@@ -68,6 +76,11 @@ class CellView:
         self.arrival_ms: deque[float] = deque(maxlen=5000)  # age of the sample at this monitor
         self.messages = 0
         self.malformed = 0
+        self.robot_states = 0
+        self.braking_states = 0
+        self.robot_last: RobotState | None = None
+        self.robot_last_at = 0.0
+        self.robot_track: deque[tuple[int, tuple[float, float, float]]] = deque(maxlen=SPEED_STATES + 1)
 
     def on_sample(self, sample: zenoh.Sample) -> None:
         """Count and keep the newest of each message kind."""
@@ -84,7 +97,12 @@ class CellView:
             return
         with self.lock:
             self.arrivals.setdefault(topic, deque(maxlen=20000)).append(now)
-            if isinstance(msg, MotionCommand):
+            if isinstance(msg, RobotState):
+                self.robot_states += 1
+                self.braking_states += msg.braking
+                self.robot_last, self.robot_last_at = msg, now
+                self.robot_track.append((msg.recv_ns or msg.stamp_ns, msg.pose[0:3]))
+            elif isinstance(msg, MotionCommand):
                 self.command = msg
             elif isinstance(msg, SafetyStatus):
                 self.status = msg
@@ -137,9 +155,25 @@ class CellView:
                      "approved": st.approved, "vetoed": st.vetoed}
                     if st else None
                 ),
+                "robot": self._robot(now),
                 "health": {s: msgspec.to_builtins(h) for s, h in sorted(self.health.items())},
                 "malformed": self.malformed,
             }
+        return out
+
+    def _robot(self, now: float) -> dict:
+        """The robot's motion as robot/state shows it (call under the lock)."""
+        st = self.robot_last
+        out: dict = {"states": self.robot_states, "braking_states": self.braking_states}
+        if st is None:
+            return out
+        speed = None
+        if len(self.robot_track) >= 2:
+            (t0, p0), (t1, p1) = self.robot_track[0], self.robot_track[-1]
+            if t1 > t0:
+                speed = round(math.dist(p0, p1) / ((t1 - t0) / NS_PER_S), 5)
+        out.update({"ipoc": st.ipoc, "pose": list(st.pose), "braking": st.braking, "speed_mps": speed,
+                    "age_s": round(now - self.robot_last_at, 3)})
         return out
 
 
@@ -225,6 +259,10 @@ def _one_line(exc: BaseException) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """The monitor's main loop (or one snapshot with --once); returns the verdict's exit code."""
+    if not (args.interval > 0 and math.isfinite(args.interval)):
+        print(f"hrc monitor: --interval must be a positive number of seconds, got {args.interval}",
+              file=sys.stderr)
+        return EXIT_UNREACHABLE
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -238,7 +276,14 @@ def run(args: argparse.Namespace) -> int:
         sub = session.declare_subscriber(keys.all, view.on_sample)
         alive = session.liveliness().declare_subscriber(keys.alive_all, view.on_alive, history=True)
         try:
-            if args.once:
+            if args.json and not args.once:
+                while not stop.is_set():
+                    view.poll_health(session, timeout=min(0.5, args.interval))
+                    snap = view.snapshot()
+                    snap["t_unix"] = round(time.time(), 3)
+                    print(json.dumps(snap, default=str), flush=True)
+                    stop.wait(args.interval)
+            elif args.once:
                 stop.wait(args.window)
                 view.poll_health(session, timeout=HEALTH_TIMEOUT_S)
                 snap = view.snapshot()
@@ -277,6 +322,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--connect-timeout", type=float, default=3.0, metavar="S",
                    help="seconds to keep trying to reach the router before giving up (default 3)")
     p.add_argument("--once", action="store_true", help="take one snapshot and exit")
-    p.add_argument("--json", action="store_true", help="with --once: print JSON for scripts")
+    p.add_argument("--json", action="store_true",
+                   help="print JSON for scripts: with --once one snapshot, else one line every --interval s")
+    p.add_argument("--interval", type=float, default=0.5, metavar="S",
+                   help="with --json and no --once: seconds between snapshot lines (default 0.5)")
     p.add_argument("--window", type=float, default=2.0, help="with --once: seconds to listen (default 2)")
     p.set_defaults(func=run)

@@ -40,8 +40,9 @@ x-service: &service
       max-size: "20m"
       max-file: "5"
 
-# Real-time settings for the cycle's three processes: SCHED_FIFO for an unprivileged user comes from
-# the rtprio limit; SYS_NICE is granted for root-run images and CPU pinning (docs/DEPLOY.md).
+# Real-time settings for the cycle's four processes (sensor_gw's read loop, controller, safety_walls,
+# robot_gw): SCHED_FIFO for an unprivileged user comes from the rtprio limit; SYS_NICE is granted for
+# root-run images and CPU pinning (docs/DEPLOY.md; deploy/overrides/ where the limit cannot be set).
 x-realtime: &realtime
   cap_add:
     - SYS_NICE
@@ -75,7 +76,7 @@ services:
       start_period: 5s
 
   sensor_gw:
-    <<: *service
+    <<: [*service, *realtime]
     depends_on:
       router:
         condition: service_healthy
@@ -189,12 +190,21 @@ services:
              "--zenoh", "/etc/hrc/zenoh/monitor.json5"]
 
   # The KUKA controller, the ATI sensor and the operator, simulated (profile `sim` only). The sensor
-  # stand-in serves and streams at once; the robot stand-in waits for /var/lib/hrc/sim/go.
+  # stand-in serves and streams at once; the robot stand-in waits for /var/lib/hrc/sim/go. Scenario
+  # `continuous`: the operator drags the part along x and back until the stack is stopped, and after
+  # an RSITimeout (robot_gw gone) the robot waits for RSI_ON again (sim_start, run once more).
+  # A real KUKA keeps the cycle's clock in hard real time: the stand-in asks for SCHED_FIFO (30, its
+  # sensor threads 29), which needs root with SYS_NICE where the runtime cannot grant an rtprio limit.
+  # Only the simulator runs as root here; every cell service runs as uid 10001 (overrides/no-rtprio.yml:
+  # the cycle services as uid 0 with SYS_NICE alone, where the runtime cannot set the rtprio limit).
   sim:
     image: ${HRC_IMAGE:-hrc-admittance:0.1.0}
     profiles: ["sim"]
     network_mode: host
     restart: "no"
+    user: "0:0"
+    cap_add:
+      - SYS_NICE
     volumes:
       - sim-go:/var/lib/hrc/sim
     command:
@@ -208,7 +218,7 @@ services:
       - --http-port
       - ${HRC_SENSOR_HTTP_PORT:-49202}
       - --scenario
-      - ${HRC_SCENARIO:-default}
+      - ${HRC_SCENARIO:-continuous}
       - --go-file
       - /var/lib/hrc/sim/go
     healthcheck:

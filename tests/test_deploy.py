@@ -30,6 +30,7 @@ from tests.procs import env
 
 DEPLOY = REPO / "deploy"
 COMPOSE_FILES = sorted([DEPLOY / "docker-compose.yml", *DEPLOY.glob("compose.*.yml")])
+OVERRIDES = sorted((DEPLOY / "overrides").glob("*.yml"))  # for hosts that lack something (docs/DEPLOY.md)
 # CI's copy beside the checkout; HRC_COMPOSE_SCHEMA points elsewhere (e.g. a downloaded compose-spec.json)
 COMPOSE_SCHEMA = Path(os.environ.get("HRC_COMPOSE_SCHEMA", SHARED / "schemas" / "compose-spec.json"))
 CONFIG_TYPES = {"sensor_gw": SensorGwConfig, "controller": ControllerConfig, "safety_walls": SafetyConfig,
@@ -50,16 +51,27 @@ def interpolate(text: str) -> str:
     return _VAR.sub(sub, text)
 
 
+class ComposeLoader(yaml.SafeLoader):
+    """YAML as Compose reads it: an override's ``!reset`` / ``!override`` tags load as their value."""
+
+
+for _tag in ("!reset", "!override"):
+    ComposeLoader.add_constructor(_tag, lambda loader, node: (
+        loader.construct_mapping(node) if isinstance(node, yaml.MappingNode)
+        else loader.construct_sequence(node) if isinstance(node, yaml.SequenceNode)
+        else loader.construct_scalar(node)))
+
+
 def compose(path: Path) -> dict:
-    return yaml.safe_load(path.read_text())
+    return yaml.load(path.read_text(), Loader=ComposeLoader)  # a SafeLoader subclass
 
 
 def our_commands() -> list[tuple[str, list[str]]]:
     """(where, argv) of every command our image runs: service commands and healthchecks."""
     out = []
-    for path in COMPOSE_FILES:
+    for path in [*COMPOSE_FILES, *OVERRIDES]:
         for name, svc in compose(path)["services"].items():
-            if not str(svc.get("image", "")).startswith("${HRC_IMAGE"):
+            if not str(svc.get("image", "")).startswith("${HRC_IMAGE") or "command" not in svc:
                 continue
             out.append((f"{path.name}:{name}", [interpolate(a) for a in svc["command"]]))
             test = svc.get("healthcheck", {}).get("test")
@@ -74,7 +86,7 @@ def test_there_are_three_layouts() -> None:
     assert names == {"docker-compose.yml", "compose.safety-host.yml", "compose.monitor-host.yml"}
 
 
-@pytest.mark.parametrize("path", COMPOSE_FILES, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", [*COMPOSE_FILES, *OVERRIDES], ids=lambda p: p.name)
 def test_compose_file_validates_against_the_compose_specification(path: Path) -> None:
     if not COMPOSE_SCHEMA.exists():
         pytest.skip(f"the compose specification's JSON schema is not here ({COMPOSE_SCHEMA}): it lives in "
@@ -107,6 +119,45 @@ def test_every_command_exists_answers_help_and_knows_its_options() -> None:
         seen.add(key)
     assert {("services." + s,) for s in SERVICES} <= seen
     assert ("hrc.health",) in seen and ("sim.cell",) in seen and ("hrc", "monitor") in seen
+    assert ("hrc.router",) in seen and ("hrc.probe",) in seen  # the router from our image
+
+
+def test_the_no_rtprio_overrides_reset_every_rtprio_limit_and_keep_only_sys_nice() -> None:
+    """Each override names exactly the services of its file that ask for an rtprio limit, resets
+    their ulimits, and leaves them uid 0 with every capability but SYS_NICE dropped."""
+    for base, override in ((DEPLOY / "docker-compose.yml", "no-rtprio.yml"),
+                           (DEPLOY / "compose.safety-host.yml", "no-rtprio.safety-host.yml")):
+        asks = {n for n, s in compose(base)["services"].items() if "rtprio" in s.get("ulimits", {})}
+        assert asks, f"{base.name}: no service asks for an rtprio limit"
+        text = (DEPLOY / "overrides" / override).read_text()
+        over = compose(DEPLOY / "overrides" / override)["services"]
+        assert set(over) == asks, override
+        assert text.count("ulimits: !reset {}") == len(asks), override
+        for name, svc in over.items():
+            assert svc["user"] == "0:0" and svc["cap_drop"] == ["ALL"], (override, name)
+            assert compose(base)["services"][name]["cap_add"] == ["SYS_NICE"], (base.name, name)
+
+
+def test_real_time_budgets_fit_the_daemons_and_cover_every_fifo_container() -> None:
+    budgets = {n: s["cpu_rt_runtime"] for n, s in
+               compose(DEPLOY / "overrides" / "rt-group-sched.yml")["services"].items()}
+    daemon = int(re.search(r"^DOCKERD_RT_US=(\d+)", (REPO / "scripts" / "compose-check.sh").read_text(),
+                           re.M).group(1))
+    assert 0 < sum(budgets.values()) <= daemon
+    main = compose(DEPLOY / "docker-compose.yml")["services"]
+    fifo = {n for n, s in main.items() if "SYS_NICE" in s.get("cap_add", [])}
+    assert set(budgets) == fifo, "every container that may ask for SCHED_FIFO needs a budget"
+
+
+def test_the_router_override_runs_the_same_config_and_checks_the_port_it_listens_on() -> None:
+    router = compose(DEPLOY / "overrides" / "router-image.yml")["services"]["router"]
+    shipped = compose(DEPLOY / "docker-compose.yml")["services"]["router"]
+    conf = router["command"][router["command"].index("--zenoh") + 1]
+    assert conf == shipped["command"][shipped["command"].index("--config") + 1]
+    listen = json.loads(re.sub(r"^\s*//.*$", "", (DEPLOY / "zenoh" / "router.json5").read_text(), flags=re.M))
+    port = listen["listen"]["endpoints"][0].rsplit(":", 1)[1]
+    test = router["healthcheck"]["test"][1:]
+    assert test[:4] == ["python", "-m", "hrc.probe", "--tcp"] and test[4].endswith(f":{port}")
 
 
 def mounted_files() -> set[Path]:
@@ -191,8 +242,12 @@ def test_acl_gives_the_approved_key_to_the_supervisor_alone() -> None:
 
 def test_dockerfile_builds_a_slim_non_root_image_of_the_package() -> None:
     text = (DEPLOY / "Dockerfile").read_text()
-    froms = re.findall(r"^FROM\s+(\S+)", text, re.M)
-    assert froms and all("slim" in f for f in froms), froms
+    args = dict(re.findall(r"^ARG\s+(\w+)=(\S+)", text, re.M))
+    froms = [re.sub(r"\$\{(\w+)\}", lambda m: args[m.group(1)], f)
+             for f in re.findall(r"^FROM\s+(\S+)", text, re.M)]
+    assert froms and all("slim" in f for f in froms), froms  # the default base; BASE_IMAGE names another
+    final = text[text.rindex("\nFROM "):]
+    assert "build-ca" not in final and "local-wheels" not in final, "the CA bundle, wheels stay in the build"
     users = re.findall(r"^USER\s+(\S+)", text, re.M)
     assert users and users[-1] not in ("root", "0"), users
     assert re.search(r"pip wheel .* \.", text) and "pip install" in text

@@ -27,7 +27,6 @@ import argparse
 import json
 import math
 import re
-import signal
 import sys
 import threading
 import time
@@ -36,7 +35,7 @@ from collections import deque
 import msgspec
 import zenoh
 
-from common.bus import percentiles, query_health, undeclare, zenoh_config
+from common.bus import Stopper, percentiles, query_health, undeclare, zenoh_config
 from common.messages import (
     AXES,
     DEFAULT_CELL,
@@ -263,9 +262,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"hrc monitor: --interval must be a positive number of seconds, got {args.interval}",
               file=sys.stderr)
         return EXIT_UNREACHABLE
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    # SIGINT/SIGTERM set this from the Stopper's thread, not in the handler (Event.set() in a handler
+    # can deadlock against stop.wait(): common.bus.Stopper). With the handler's own set(), the
+    # monitor-host container twice outlived `docker stop`'s grace in the compose check (exit 137).
+    stop = Stopper().install().event
     keys = Keys(args.cell)
     session = open_monitor_session(args)
     if isinstance(session, str):

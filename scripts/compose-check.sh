@@ -175,6 +175,7 @@ fi
 if [ "$RT_GROUP" -eq 1 ]; then
   say "kernel with CONFIG_RT_GROUP_SCHED: deploy/overrides/rt-group-sched.yml (a real-time budget per container)"
   FILES+=(-f "$REPO/deploy/overrides/rt-group-sched.yml")
+  SAFETY_FILES+=(-f "$REPO/deploy/overrides/rt-group-sched.safety-host.yml")
 fi
 
 # -- 5. credentials: development PKI for the containers, the monitor's config for this host ---------

@@ -371,6 +371,7 @@ class Drill:
             rec["moved"] = False
             self.fail(str(exc))
         rec["healthy"] = health_of(inspect("hrc-safety-safety_walls-1")) == "healthy"
+        rec["scheduling"] = m.latest().get("health", {}).get("safety_walls", {}).get("scheduling")
         if not rec["healthy"]:
             self.fail("safety host: its safety_walls is not healthy")
         run([*safety, "down"], env=env, timeout=60)
@@ -395,6 +396,8 @@ class Drill:
         code = run(["docker", "wait", name], check=False).stdout.strip()
         text = run(["docker", "logs", name], check=False)
         last = [ln for ln in (text.stdout + text.stderr).splitlines() if "hrc monitor:" in ln]
+        if not last:  # what it printed last, to say why it gave no verdict
+            rec["log_tail"] = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", text.stdout + text.stderr)[-600:]
         run(["docker", "rm", "-f", name], check=False)
         rec["exit_code"] = int(code) if code.isdigit() else None
         plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", last[-1]) if last else ""

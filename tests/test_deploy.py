@@ -138,14 +138,16 @@ def test_the_no_rtprio_overrides_reset_every_rtprio_limit_and_keep_only_sys_nice
             assert compose(base)["services"][name]["cap_add"] == ["SYS_NICE"], (base.name, name)
 
 
-def test_real_time_budgets_fit_the_daemons_and_cover_every_fifo_container() -> None:
+@pytest.mark.parametrize(("base", "override"), [("docker-compose.yml", "rt-group-sched.yml"),
+                                               ("compose.safety-host.yml", "rt-group-sched.safety-host.yml")])
+def test_real_time_budgets_fit_the_daemons_and_cover_every_fifo_container(base: str, override: str) -> None:
     budgets = {n: s["cpu_rt_runtime"] for n, s in
-               compose(DEPLOY / "overrides" / "rt-group-sched.yml")["services"].items()}
+               compose(DEPLOY / "overrides" / override)["services"].items()}
     daemon = int(re.search(r"^DOCKERD_RT_US=(\d+)", (REPO / "scripts" / "compose-check.sh").read_text(),
                            re.M).group(1))
     assert 0 < sum(budgets.values()) <= daemon
-    main = compose(DEPLOY / "docker-compose.yml")["services"]
-    fifo = {n for n, s in main.items() if "SYS_NICE" in s.get("cap_add", [])}
+    services = compose(DEPLOY / base)["services"]
+    fifo = {n for n, s in services.items() if "SYS_NICE" in s.get("cap_add", [])}
     assert set(budgets) == fifo, "every container that may ask for SCHED_FIFO needs a budget"
 
 

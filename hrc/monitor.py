@@ -88,6 +88,11 @@ class CellView:
         now = time.monotonic()
         if topic.startswith("log/"):
             return
+        if topic == "ft/wrench":  # shown as a rate only: counted, not decoded (half of all messages)
+            with self.lock:
+                self.arrivals.setdefault(topic, deque(maxlen=20000)).append(now)
+                self.messages += 1
+            return
         try:
             msg = decode_any(sample.payload.to_bytes())
         except (msgspec.DecodeError, msgspec.ValidationError):

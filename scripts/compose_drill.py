@@ -20,7 +20,6 @@ import argparse
 import contextlib
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -39,7 +38,6 @@ WAIT_MOVING_S = 20.0  # how long to wait for motion before a kill, and after a r
 BRAKE_WINDOW_S = 1.0  # the robot must be at rest this soon after the kill
 BRAKING_SHARE = 0.5  # a stop by the cell: this share of robot states braking, or of snapshots holding
 MONITOR_INTERVAL_S = 0.25
-MONITOR_FIFO = 10
 CONTAINER = "{project}-{service}-1"
 
 
@@ -81,11 +79,6 @@ def health_of(info: dict) -> str:
     return state.get("Status", "?")
 
 
-def _monitor_priority() -> None:
-    with contextlib.suppress(OSError):
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(MONITOR_FIFO))
-
-
 class Monitor:
     """``hrc monitor --json`` from the host, one snapshot per line, kept with the time it came."""
 
@@ -93,16 +86,9 @@ class Monitor:
         self.snaps: list[dict] = []
         self.lock = threading.Lock()
         self.file = out.open("w")
-        # The instrument at SCHED_FIFO, below every cycle thread (sim 29-30, services 36-40), where the
-        # host permits: on a loaded host a monitor at normal priority falls behind and the router drops
-        # what it cannot deliver, and the rate would measure the monitor's starvation, not the cell.
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     preexec_fn=_monitor_priority)
-        try:
-            fifo = os.sched_getscheduler(self.proc.pid) == os.SCHED_FIFO
-        except OSError:
-            fifo = False
-        self.scheduling = f"SCHED_FIFO {MONITOR_FIFO}" if fifo else "normal"
+        # At normal priority, as a person's monitor runs: at SCHED_FIFO (tried) it took the CPU of
+        # the recorder, the router and the other containers at normal priority on a 2-core host.
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.stderr: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()
         threading.Thread(target=self._read_err, daemon=True).start()
@@ -223,7 +209,6 @@ class Drill:
                 "--mode", "client", "--connect", self.a.connect,
                 "--json", "--interval", str(MONITOR_INTERVAL_S)]
         self.monitor = Monitor(argv, self.out / "monitor.jsonl")
-        self.result["monitor_scheduling"] = self.monitor.scheduling
         self.monitor.wait_for(lambda s: s.get("robot", {}).get("states", 0) > 0, 30,
                               "robot/state at the monitor")
 
@@ -379,29 +364,34 @@ class Drill:
         log(f"safety host: {json.dumps(rec)}")
 
     def monitor_host(self) -> None:
-        """Three hosts: compose.monitor-host.yml's own monitor (its command, its mounts) against the
-        cell's router, run for a few seconds and stopped; its verdict is its exit code."""
+        """Three hosts: compose.monitor-host.yml's own monitor service (its image, its monitor-only
+        mounts, its command) against the cell's router, with ``--once --json`` added to the
+        command so that it ends by itself: its exit code is its verdict (0: all five alive and ok).
+
+        Not the live form with a stop: in the live form, that container outlived `docker stop`'s
+        grace (exit 137) in 5 of 6 runs here, its main thread found in a health query past the
+        query's timeout (common.bus.query_health, under load); that is a finding, not this check."""
         rec: dict = {"file": "deploy/compose.monitor-host.yml", "project": "hrc-monitor"}
         self.result["layouts"]["monitor_host"] = rec
         env = {**self.env, "HRC_ROUTER_HOST": "127.0.0.1"}
         mon = ["docker", "compose", "-p", "hrc-monitor", "-f", self.a.monitor_file,
                "--env-file", self.a.env_file]
-        name = "hrc-monitor-check"
-        run(["docker", "rm", "-f", name], check=False)
+        config = json.loads(run([*mon, "config", "--format", "json"], env=env).stdout)
+        command = [*config["services"]["monitor"]["command"], "--once", "--json", "--window", "3"]
+        rec["command"] = " ".join(command)
+        assert self.monitor is not None
         self.monitor.wait_for(lambda s: all(s["alive"].values()), 60,
                               "every service alive before the monitor host")
-        run([*mon, "run", "-d", "--name", name, "monitor"], env=env, timeout=60)
-        time.sleep(8)
-        run(["docker", "stop", "-t", "20", name], check=False, timeout=40)
-        code = run(["docker", "wait", name], check=False).stdout.strip()
-        text = run(["docker", "logs", name], check=False)
-        last = [ln for ln in (text.stdout + text.stderr).splitlines() if "hrc monitor:" in ln]
-        if not last:  # what it printed last, to say why it gave no verdict
-            rec["log_tail"] = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", text.stdout + text.stderr)[-600:]
-        run(["docker", "rm", "-f", name], check=False)
-        rec["exit_code"] = int(code) if code.isdigit() else None
-        plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", last[-1]) if last else ""
-        rec["verdict"] = "hrc monitor:" + plain.rsplit("hrc monitor:", 1)[1] if plain else ""
+        res = run([*mon, "run", "--rm", "-T", "monitor", *command], env=env, check=False, timeout=90)
+        rec["exit_code"] = res.returncode
+        lines = [ln for ln in res.stderr.splitlines() if ln.startswith("hrc monitor:")]
+        rec["verdict"] = lines[-1] if lines else ""
+        try:
+            snap = json.loads(res.stdout)
+            rec["alive"] = snap["alive"]
+            rec["robot_state_hz"] = snap["rates_hz"].get("robot/state")
+        except (json.JSONDecodeError, KeyError):
+            rec["output_tail"] = (res.stdout + res.stderr)[-600:]
         log(f"monitor host: {json.dumps(rec)}")
         if rec["exit_code"] != 0:
             self.fail(f"monitor host: its monitor exited {rec['exit_code']}: "

@@ -49,7 +49,7 @@ while [ $# -gt 0 ]; do
     --out) OUT=${2:-}; [ -n "$OUT" ] || { usage >&2; echo "compose-check: --out needs a directory" >&2; exit 2; }; shift 2 ;;
     --no-install) INSTALL=0; shift ;;
     --keep-engine) KEEP_ENGINE=1; shift ;;
-    --base-image) BASE=${2:-}; shift 2
+    --base-image) BASE=${2:-}; shift $(( $# >= 2 ? 2 : 1 ))
       case "$BASE" in auto|pull|debian) ;; *) echo "compose-check: --base-image auto, pull or debian" >&2; exit 2 ;; esac ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; echo "compose-check: unknown argument: $1" >&2; exit 2 ;;

@@ -21,6 +21,7 @@ def check(*args: str) -> subprocess.CompletedProcess:
 def test_a_bad_command_line_is_refused_with_the_reason() -> None:
     for args, reason in (((), "--out DIR is required"), (("--out",), "--out needs a directory"),
                          (("--out", "/tmp/x", "--bogus"), "unknown argument: --bogus"),
+                         (("--out", "/tmp/x", "--base-image"), "--base-image auto, pull or debian"),
                          (("--out", "/tmp/x", "--base-image", "alpine"),
                           "--base-image auto, pull or debian")):
         res = check(*args)

@@ -346,21 +346,23 @@ class Drill:
                   "--env-file", self.a.env_file]
         t0 = time.time()
         self.dc("up", "-d", "--no-deps", "--scale", "safety_walls=0", "safety_walls")
-        run([*safety, "up", "-d", "--wait"], env=env, timeout=120)
-        rec["healthy_s"] = round(time.time() - t0, 1)
         try:
-            m.wait_for(lambda s: s["alive"].get("safety_walls") and moving(s), WAIT_MOVING_S,
-                       "safety host: supervisor alive and the robot moving")
-            rec["moved"] = True
-        except Failure as exc:
-            rec["moved"] = False
-            self.fail(str(exc))
-        rec["healthy"] = health_of(inspect("hrc-safety-safety_walls-1")) == "healthy"
-        rec["scheduling"] = m.latest().get("health", {}).get("safety_walls", {}).get("scheduling")
-        if not rec["healthy"]:
-            self.fail("safety host: its safety_walls is not healthy")
-        run([*safety, "down"], env=env, timeout=60)
-        self.dc("up", "-d", "--no-deps", "--scale", "safety_walls=1", "safety_walls")
+            run([*safety, "up", "-d", "--wait"], env=env, timeout=120)
+            rec["healthy_s"] = round(time.time() - t0, 1)
+            try:
+                m.wait_for(lambda s: s["alive"].get("safety_walls") and moving(s), WAIT_MOVING_S,
+                           "safety host: supervisor alive and the robot moving")
+                rec["moved"] = True
+            except Failure as exc:
+                rec["moved"] = False
+                self.fail(str(exc))
+            rec["healthy"] = health_of(inspect("hrc-safety-safety_walls-1")) == "healthy"
+            rec["scheduling"] = m.latest().get("health", {}).get("safety_walls", {}).get("scheduling")
+            if not rec["healthy"]:
+                self.fail("safety host: its safety_walls is not healthy")
+        finally:  # the second project never outlives its step, whatever failed
+            run([*safety, "down"], env=env, timeout=60, check=False)
+            self.dc("up", "-d", "--no-deps", "--scale", "safety_walls=1", "safety_walls")
         log(f"safety host: {json.dumps(rec)}")
 
     def monitor_host(self) -> None:

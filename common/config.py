@@ -33,13 +33,24 @@ def _reject_non_finite(value: object, where: str) -> None:
 
 
 def from_mapping(data: object, kind: type[T], source: str = "<config>") -> T:
-    """Validate plain data (as YAML gives it) into ``kind``; raises ConfigError with the field path."""
+    """Validate plain data (as YAML gives it) into ``kind``; raises ConfigError with the field path.
+
+    A field ``kind`` once had and no longer has (its ``RETIRED`` ClassVar: name -> what to write
+    now) is refused with that migration message, not as a bare unknown field.
+    """
     if data is None:
         data = {}
+    retired: dict[str, str] = getattr(kind, "RETIRED", {})
+    if isinstance(data, dict):
+        for key in data:
+            if key in retired:
+                raise ConfigError(f"{source}: $.{key}: no longer a setting: {retired[key]}")
     try:
         _reject_non_finite(data, "$")
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
+    except RecursionError:  # YAML allows an alias inside itself: a: &x [*x]
+        raise ConfigError(f"{source}: $: nested too deeply, or an alias that contains itself") from None
     try:
         return msgspec.convert(data, kind, strict=True)
     except msgspec.ValidationError as exc:
@@ -53,6 +64,8 @@ def read_mapping(path: str | Path) -> dict:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text (byte {exc.start})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -11,42 +11,36 @@ base frame's axes), the order of the paper's axes j = 1..6.
 
 from __future__ import annotations
 
-import enum
+import secrets
 from typing import Annotated
 
 import msgspec
 
-from common.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
-
-AXES: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
-"""Axis names, in the order every six-vector uses."""
-
-Vec3 = tuple[float, float, float]
-Vec6 = tuple[float, float, float, float, float, float]
-
-ZERO6: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-ONE6: Vec6 = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+from core.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
+from core.vectors import ONE6, ZERO6, Intention, Vec3, Vec6, Zone
 
 
-class Intention(enum.IntEnum):
-    """Operating intention of one axis (paper section 2.1)."""
+class ForceSample(msgspec.Struct, frozen=True, array_like=True):
+    """One earlier record carried by a Wrench message: what every check of every sample needs."""
 
-    QUIESCENCE = 0
-    ACCELERATION = 1
-    DECELERATION = 2
-    STOPPING = 3
-
-
-class Zone(enum.IntEnum):
-    """Where one axis stands with respect to the virtual walls (paper section 3)."""
-
-    INSIDE = 0  # inside the inner wall: steps pass unchanged (eq. 11)
-    BETWEEN = 1  # between inner and outer wall: steps toward the wall attenuated (eq. 12)
-    BEYOND = 2  # beyond the outer wall: no step toward the wall
+    ft_sequence: int  # the sensor's own sample counter (never reset by a request)
+    rdt_sequence: int
+    force: Vec3  # N, sensor frame, biased like the message's own
+    torque: Vec3  # N m, sensor frame
+    valid: bool  # False: an error bit in the status; force and torque are zero then
+    status: int  # the RDT status word
+    recv_ns: int  # time.time_ns() when its datagram was read
 
 
 class Wrench(msgspec.Struct, frozen=True, tag="wrench", kw_only=True):
-    """One force/torque sample in the sensor frame, published by sensor_gw for every record."""
+    """The newest force/torque sample in the sensor frame, and every record since the last message.
+
+    sensor_gw publishes one per robot cycle (docs/ARCHITECTURE.md, timing): its own fields are the
+    newest record; ``earlier`` holds the records between the previous message and this one, oldest
+    first, so that every sample the sensor gave reaches the supervisor's force check, the
+    controller's overload check and the recording. A reader that wants only the newest force reads
+    the message's own fields (a message without ``earlier``, as recorded before, is one record).
+    """
 
     seq: int
     stamp_ns: int
@@ -58,6 +52,13 @@ class Wrench(msgspec.Struct, frozen=True, tag="wrench", kw_only=True):
     ft_sequence: int = 0
     recv_ns: int = 0  # time.time_ns() when the datagram was read
     biased: bool = False  # True once a tare has been applied
+    earlier: tuple[ForceSample, ...] = ()  # the records since the previous message, oldest first
+
+    def samples(self) -> tuple[ForceSample, ...]:
+        """Every record this message carries, oldest first (the earlier ones, then its own)."""
+        own = ForceSample(self.ft_sequence, self.rdt_sequence, self.force, self.torque, self.valid,
+                          self.status, self.recv_ns)
+        return (*self.earlier, own)
 
 
 class RobotState(msgspec.Struct, frozen=True, tag="robot_state", kw_only=True):
@@ -85,7 +86,7 @@ class MotionCommand(msgspec.Struct, frozen=True, tag="motion_command", kw_only=T
     stamp_ns: int
     ipoc: int  # the RobotState this answers
     delta: Vec6  # correction for this cycle, base frame: m and rad (x y z rx ry rz)
-    epoch: int = 0  # the publisher's start time (ns): (epoch, seq) grows across restarts
+    epoch: int = 0  # the publisher's run (new_epoch()): seq grows within one run
     velocity: Vec6  # m/s and rad/s after this step
     intention: tuple[Intention, ...] = ()
     b_v: Vec6 = ZERO6  # damping per axis, N s/m or N m s/rad
@@ -104,7 +105,7 @@ class ApprovedCommand(msgspec.Struct, frozen=True, tag="approved_command", kw_on
     stamp_ns: int
     ipoc: int
     delta: Vec6  # m and rad, base frame (x y z rx ry rz)
-    epoch: int = 0  # the supervisor's start time (ns): (epoch, seq) grows across restarts
+    epoch: int = 0  # the supervisor's run (new_epoch()); robot_gw follows the heartbeat's
     command_seq: int = 0  # the MotionCommand it came from (0: a hold the supervisor made)
     zones: tuple[Zone, ...] = ()
     scaled: bool = False  # True when a wall or the speed cap changed the step
@@ -126,7 +127,7 @@ class SafetyStatus(msgspec.Struct, frozen=True, tag="safety_status", kw_only=Tru
     stamp_ns: int
     ok: bool  # False while any watchdog or limit holds the robot
     latched: bool  # a latched stop: only an explicit reset clears it
-    epoch: int = 0  # the supervisor's start time (ns)
+    epoch: int = 0  # the supervisor's run (new_epoch()): the one robot_gw accepts approvals from
     zones: tuple[Zone, ...] = ()
     reasons: tuple[str, ...] = ()
     approved: int = 0  # commands approved so far
@@ -155,6 +156,12 @@ class Reply(msgspec.Struct, frozen=True, tag="reply", kw_only=True):
 
     ok: bool
     detail: str = ""
+
+
+def new_epoch() -> int:
+    """A publisher run's identity: random, non-zero, 63 bits; never derived from a clock, which can step
+    back (a supervisor restarted after its host's clock stepped back used to be refused for good)."""
+    return secrets.randbits(63) | 1
 
 
 Message = Wrench | RobotState | MotionCommand | ApprovedCommand | SafetyStatus | Health | Reply

@@ -37,7 +37,6 @@ import zenoh
 
 from common.bus import Stopper, percentiles, query_health, undeclare, zenoh_config
 from common.messages import (
-    AXES,
     DEFAULT_CELL,
     SERVICES,
     ApprovedCommand,
@@ -50,7 +49,8 @@ from common.messages import (
     Zone,
     decode_any,
 )
-from common.units import MS_PER_S, NS_PER_MS, NS_PER_S
+from core.units import MS_PER_S, NS_PER_MS, NS_PER_S
+from core.vectors import AXES
 
 RATE_WINDOW_S = 2.0
 SPEED_STATES = 25  # robot/state samples the speed is taken over (0.1 s at 4 ms)

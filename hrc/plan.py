@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import socket
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,8 +20,8 @@ from common.cell import CELL_FILE, CellSpec, load_cell
 from common.config import ConfigError
 from common.messages import SERVICES
 from common.procs import free_port, python_argv
-from common.units import MM_PER_M
 from core.params import ModelSettings
+from core.units import MM_PER_M
 from sim import cell as simcell
 from sim import profiles
 
@@ -116,6 +117,8 @@ def real_cell_refusal(args: argparse.Namespace) -> str | None:
                                                and args.duration):
         return ("a real cell needs --rsi-bind, --sensor, --config-dir (your identified payload "
                 "and your cell's walls) and --duration; refusing to start")
+    if (args.rsi_bind or args.sensor) and getattr(args, "sensor_fault", None):
+        return "--sensor-fault drills the stand-in sensor; a real cell has none: refusing to start"
     return None
 
 
@@ -193,6 +196,7 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
             "--trace", str(run_dir / "robot-trace.csv"), "--cycle-ms", f"{spec.cycle.cycle_ms:g}",
             "--ipoc-step", str(spec.cycle.ipoc_per_cycle),
             *(["--arm-stiffness", str(args.arm_stiffness)] if args.arm_stiffness else []),
+            *(a for f in getattr(args, "sensor_fault", ()) for a in ("--sensor-fault", f)),
             *(["--duration", str(args.duration)] if args.duration else [])), restart=False))
     sensor = ["--sensor", "127.0.0.1", "--rdt-port", str(ports.rdt), "--http-port", str(ports.http)] if sim \
         else ["--sensor", args.sensor]
@@ -203,7 +207,10 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
         "safety_walls": [],
         "recorder": [],
     }
+    if getattr(args, "recordings", None):  # another disk for the recordings
+        svc_args["recorder"] = ["--output-dir", str(Path(args.recordings).resolve())]
     netns = dict(args.netns)
+    wraps = dict(getattr(args, "wrap", ()))
     for name in SERVICES:
         svc_common = [*common, *(a for e in peer_listen for a in ("--listen", e))]
         if name in netns:  # another "host": reach the router at its address on that network
@@ -213,6 +220,7 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
                            "--config", str(configs[name]), *svc_args[name])
         if name in netns:
             argv = ["ip", "netns", "exec", netns[name][0], *argv]
+        argv = [*wraps.get(name, ()), *argv]
         procs.append(ProcSpec(name, argv))
     if sim:
         limit = (args.duration or profiles.duration(simcell.scenario(args.scenario))) + SCENARIO_TAIL_S
@@ -240,6 +248,28 @@ def parse_at(text: str) -> tuple[float, str]:
     if t is None or not sep or not command:
         raise argparse.ArgumentTypeError("want SECONDS=COMMAND")
     return t, command
+
+
+def parse_sensor_fault(text: str) -> str:
+    """``KIND@SECONDS[:DURATION]``, checked now (sim.cell's own parser) and passed to the stand-in."""
+    try:
+        simcell.parse_sensor_fault(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def parse_wrap(text: str) -> tuple[str, tuple[str, ...]]:
+    """``SERVICE=COMMAND`` -> (service, the wrapper's argv, put before the service's own; it must exec
+    the service, as env, taskset, faketime or strace do, so that the service keeps its process)."""
+    name, sep, command = text.partition("=")
+    try:
+        argv = tuple(shlex.split(command))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--wrap {text!r}: {exc}") from None
+    if name not in SERVICES or not sep or not argv:
+        raise argparse.ArgumentTypeError(f"want SERVICE=COMMAND, SERVICE one of {', '.join(SERVICES)}")
+    return name, argv
 
 
 def parse_netns(text: str) -> tuple[str, tuple[str, str]]:

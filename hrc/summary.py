@@ -11,7 +11,8 @@ is printed only when no rule below fires. Each rule and its threshold:
 | refusal | a service refused its config or arguments (exit 2) | refused |
 | crash, restart | any crash or restart (a kill -9 drill's own: kind drill) | crash, restart, drill |
 | RSI timeout | the robot stopped with an RSI timeout | rsi_timeout |
-| no cycles | the run ended without one RSI cycle | no_cycles |
+| no cycles | the run ended without one RSI cycle (a real robot: counted from RSI_ON) | no_cycles |
+| robot stopped | a real robot's last packet came over ROBOT_SILENT_MAX_S (1 s) before the end | rsi_stopped |
 | on-time ratio | below ON_TIME_MIN (99.9 %, the cell's goal) | timing |
 | fresh ratio | (when measured) below FRESH_MIN (99.9 %) | timing |
 | late replies | the robot saw any reply after its deadline | timing |
@@ -20,10 +21,12 @@ is printed only when no rule below fires. Each rule and its threshold:
 | robot_gw holds | more than HOLD_SHARE_MAX (0.1 %) of cycles held; every reason listed | timing, hold |
 | supervisor vetoes | more than HOLD_SHARE_MAX of cycles vetoed; every reason listed | timing, hold |
 | latch | the supervisor latched a stop | hold |
-| heartbeat gap | a gap over HEARTBEAT_GAP_S (100 ms) in the 50 Hz heartbeat (stamps or arrival) | timing |
+| heartbeat gap | the supervisor published nothing for over HEARTBEAT_GAP_S (100 ms) | timing |
+| heartbeat lost | beats it published did not reach hrc up (skipped seq): a link on the way | link |
 | sensor | a sensor silence or stream restart after RSI_ON; lost over SENSOR_LOST_MAX_SHARE | sensor |
 | release drift | after a release the part moved on from rest, or never rested (sim/settle.py) | motion |
 | malformed input | any malformed message or datagram counted after RSI_ON | input |
+| recording | the recorder failed to write (a full disk) or missed samples; a file not salvaged | recording |
 | non-finite force | the controller's model was handed any non-finite force component (held at 0) | error |
 
 Kind "timing" is what a loaded machine can cause by scheduling alone; tests that check function
@@ -45,6 +48,7 @@ FRESH_MIN = 0.999  # share of cycles that carried a fresh command (when a servic
 HOLD_SHARE_MAX = 0.001  # share of cycles held (by robot_gw or vetoed by the supervisor)
 HEARTBEAT_GAP_S = 0.1  # a safety heartbeat later than this (50 Hz nominal: 5 beats missed) is a gap
 SENSOR_LOST_MAX_SHARE = 0.001  # share of the sensor's records lost on the way
+ROBOT_SILENT_MAX_S = 1.0  # a real robot whose last packet is older than this at the end stopped early
 TIMING = "timing"
 TIMING_VETOES = ("wrench stale", "robot state stale", "command stale",  # vetoes that lateness causes
                  "command does not answer the newest robot state")
@@ -81,6 +85,7 @@ class RunFacts:
     phase: str = "running"  # where the run was when it ended: starting, running
     ran_s: float | None = None  # seconds from RSI_ON to the end (None: the robot never started)
     extra: dict = field(default_factory=dict)  # figures other modules measured (e.g. fresh_ratio)
+    log_errors: dict[str, str] = field(default_factory=dict)  # service -> last error line of its log
 
 
 STEP_EPS_MM = 1e-9  # a correction component above this is motion
@@ -160,8 +165,9 @@ def figures(facts: RunFacts) -> dict:
     sensor = run_counters(facts, "sensor_gw") if "sensor_gw" in facts.health else None
     if kuka:
         cycles, source = int(kuka.get("cycles", 0)), "robot stand-in"
-    else:
-        cycles, source = packets, "robot_gw"
+    else:  # a real robot: robot_gw's packets since RSI_ON (its count since it started holds the ones before)
+        cycles, source = int(run_counters(facts, "robot_gw").get("packets", 0)), "robot_gw"
+    age_ms = c.get("last_packet_age_ms", -1)
     holds = {k: int(c[k]) for k in c if (k in TIMING_HOLDS or k.startswith("rejected_")) and c[k]}
     return {
         "cycles": cycles,
@@ -187,6 +193,7 @@ def figures(facts: RunFacts) -> dict:
         "sensor": None if sensor is None else {k: int(sensor.get(k, 0)) for k in
                                                ("records", "published", "lost", "silences", "restarts")},
         "final_pose_mm_deg": kuka.get("final_pose", []) if kuka else None,
+        "robot_silent_at_end_s": round(age_ms / 1000, 3) if gw is not None and age_ms >= 0 else None,
         **facts.extra,
     }
 
@@ -208,7 +215,9 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
         if s in facts.refusals or (facts.refusals and h is None):
             continue  # a refused start ends the run before every service answers
         if h is None:
-            add(Problem("health", f"{s}: no health answer at the end"))
+            why = facts.log_errors.get(s)
+            said = f"; its log says: {why}" if why else ""
+            add(Problem("health", f"{s}: no health answer at the end{said}"))
         elif h.last_error:
             add(Problem("error", f"{s}: {h.last_error}"))
     for s, msg in facts.refusals.items():
@@ -232,6 +241,10 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
     cycles = fig["cycles"]
     if cycles == 0 and facts.stopped_by is None and not facts.refusals:
         add(Problem("no_cycles", "the robot made no RSI cycle"))
+    silent = fig.get("robot_silent_at_end_s")
+    if not facts.sim and cycles and silent is not None and silent > ROBOT_SILENT_MAX_S:
+        add(Problem("rsi_stopped", f"the robot stopped sending {silent:.1f} s before the run ended (RSI_OFF, "
+                                   "or an RSI timeout or stop on the controller: read its message log)"))
     ratio = fig["on_time_ratio"]
     if ratio is not None and ratio < ON_TIME_MIN:
         add(Problem(TIMING, f"on-time ratio {100 * ratio:.2f} % is below {100 * ON_TIME_MIN:.1f} %: "
@@ -260,16 +273,27 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
         add(Problem(kind, f"the supervisor held the robot in {_share(vetoed, cycles)} ({_reasons(vetoes)})"))
     if latches:
         add(Problem("hold", f"the supervisor latched a stop {latches} time(s)"))
-    own = [g["stamp_gap_s"] for g in facts.heartbeat_gaps if g.get("stamp_gap_s", 0.0) > HEARTBEAT_GAP_S]
-    seen = [g["to_unix"] - g["from_unix"] for g in facts.heartbeat_gaps
-            if g.get("stamp_gap_s", 0.0) <= HEARTBEAT_GAP_S]
+    gaps = facts.heartbeat_gaps
+    own = [g["stamp_gap_s"] for g in gaps if g.get("stamp_gap_s", 0.0) > HEARTBEAT_GAP_S]
+    lost = [g for g in gaps if g.get("beats_missed", 0) > 0]
     if own:
-        add(Problem(TIMING, f"{len(own)} gap(s) in the supervisor's heartbeat (by its own stamps) longer "
-                            f"than {1000 * HEARTBEAT_GAP_S:.0f} ms (longest {1000 * max(own):.0f} ms)"))
-    if seen:
-        add(Problem(TIMING, f"{len(seen)} gap(s) longer than {1000 * HEARTBEAT_GAP_S:.0f} ms in the "
-                            "heartbeat as hrc up received it, while the supervisor's stamps were regular "
-                            f"(delivery, or hrc up's own scheduling; longest {1000 * max(seen):.0f} ms)"))
+        add(Problem(TIMING, f"{len(own)} gap(s) in the supervisor's heartbeat (by its own stamps: it "
+                            f"published nothing) longer than {1000 * HEARTBEAT_GAP_S:.0f} ms (longest "
+                            f"{1000 * max(own):.0f} ms)"))
+    if lost:
+        longest = max(g["to_unix"] - g["from_unix"] for g in lost)
+        add(Problem("link", f"{len(lost)} time(s) the supervisor's heartbeat did not reach hrc up although "
+                            f"it was published ({sum(g['beats_missed'] for g in lost)} beats missed, "
+                            f"longest {1000 * longest:.0f} ms): a link on the way failed (the router, "
+                            "hrc up's own link)"))
+    rec = _counters(facts.health.get("recorder"))
+    if rec.get("file_write_errors"):
+        add(Problem("recording", f"the recorder could not write: {rec['file_write_errors']} failed write(s), "
+                                 f"{rec.get('lost', 0)} records not recorded (each file is kept up to its "
+                                 "last whole chunk)"))
+    if rec.get("missed"):
+        add(Problem("recording", f"the recorder missed {rec['missed']} samples (neither live nor from the "
+                                 "publishers' history)"))
     nonfinite = _counters(facts.health.get("controller")).get("nonfinite_forces", 0)
     if nonfinite > 0:  # the shell filters them out before the model: one that got through is a defect
         add(Problem("error", f"controller: its admittance model was handed {nonfinite} non-finite force "

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import re
 import signal
 import subprocess
 import sys
@@ -65,6 +67,7 @@ class Cell:
         self.events: list[str] = []
         self.drills: list[dict] = []
         self.kill_log: list[tuple[float, str]] = []  # (unix time, service)
+        self.log_errors: dict[str, str] = {}  # service -> the last error line of its log (no health)
         self.session: zenoh.Session | None = None
         self.watch: CellWatch | None = None
         self.health: dict[str, Health] = {}
@@ -125,6 +128,11 @@ class Cell:
         if missing:
             self.say(f"hrc up: services not alive after {READY_TIMEOUT_S:.0f} s: {', '.join(missing)} "
                      f"(logs in {self.plan.logs})")
+            for name in missing:
+                why = last_error_line(self.plan.logs / f"{name}.log")
+                if why:
+                    self.say(f"hrc up: {name}'s log says: {why}")
+                    self.log_errors[name] = why
             return False
         return True
 
@@ -137,6 +145,15 @@ class Cell:
                 if not quiet or p.refused:
                     self.say(f"hrc up: {ev}")
 
+    def drill_env(self) -> dict[str, str]:
+        """A drill's environment: ours plus HRC_PID_<NAME> of every process running now (for a
+        drill such as ``kill -STOP $HRC_PID_ROBOT_GW; sleep 0.008; kill -CONT $HRC_PID_ROBOT_GW``)."""
+        env = dict(os.environ)
+        for name, p in self.procs.items():
+            if p.proc is not None and p.proc.poll() is None:
+                env[f"HRC_PID_{name.upper()}"] = str(p.proc.pid)
+        return env
+
     def run_drills(self, t_rel: float) -> None:
         """Carry out the fault drills that are due ``t_rel`` s after RSI_ON."""
         while self._ats and t_rel >= self._ats[0][0]:
@@ -144,7 +161,7 @@ class Cell:
             t_unix = time.time()
             try:
                 done = subprocess.run(command, shell=True, capture_output=True, text=True,
-                                      timeout=DRILL_TIMEOUT_S)
+                                      timeout=DRILL_TIMEOUT_S, env=self.drill_env())
                 rc, err = done.returncode, done.stderr[-300:]
             except subprocess.TimeoutExpired:
                 rc, err = None, f"still running after {DRILL_TIMEOUT_S:.0f} s: killed"
@@ -291,7 +308,11 @@ def run(args: argparse.Namespace) -> int:
     if summary.get("recording") and not args.no_plot:
         draw_plot(summary, args)
     if args.summary:
-        Path(args.summary).write_text(json.dumps(summary, indent=2))
+        try:
+            Path(args.summary).write_text(json.dumps(summary, indent=2))
+        except OSError as exc:  # a full disk must not cost the printed summary too
+            summary["problems"].append(f"the summary could not be written to {args.summary}: "
+                                       f"{exc.strerror or exc}")
     if not args.quiet:
         print_summary(summary)
     return exit_code(cell, alive, summary)
@@ -309,6 +330,8 @@ def exit_code(cell: Cell, alive: bool, summary: dict) -> int:
     # own cycle count decides
     if cell.plan.sim and summary["rsi_timeouts"] is None:
         return EXIT_FAILED  # the robot stand-in wrote no report: nothing says the run was good
+    if "rsi_stopped" in summary["problems_by_kind"]:
+        return EXIT_FAILED  # a real robot that stopped before the end of the run
     return EXIT_OK if not summary["rsi_timeouts"] and summary["cycles"] > 0 else EXIT_FAILED
 
 
@@ -316,7 +339,8 @@ def summarise(cell: Cell, elapsed: float) -> dict:
     """Gather the run's facts (report, health, hrc up's view, traces) and build the summary."""
     p = cell.plan
     sim_report = json.loads(p.report_file.read_text()) if p.report_file.exists() else {}
-    rec_dir = recorder_dir(p.configs.get("recorder"))
+    chosen = getattr(cell.args, "recordings", None)
+    rec_dir = Path(chosen).resolve() if chosen else recorder_dir(p.configs.get("recorder"))
     ev = cell.proc_events()
     gw = cell.health.get("robot_gw")
     extra: dict = {}  # fresh_ratio, stalls, commanded acceleration, braking (hrc/motion_metrics.py)
@@ -332,14 +356,28 @@ def summarise(cell: Cell, elapsed: float) -> dict:
         stopped_by=signal.Signals(cell.signal).name if cell.signal is not None else None,
         phase="running" if cell.t_run is not None else "starting",
         ran_s=None if cell.t_run is None else cell.t_end - cell.t_run, extra=extra,
+        log_errors={**cell.log_errors, **{s: e for s in SERVICES if s not in cell.health
+                                          and (e := last_error_line(p.logs / f"{s}.log"))}},
     )
     summary = build_summary(facts, latches=cell.seen["wall"]["latches"])
     summary["motion"] = {**summary.get("motion", {}), **motion}
     summary.update(cell.seen["wall"])
     summary["recorder_dir"] = str(rec_dir)
-    summary["salvaged"] = salvage_unfinished(rec_dir, since_unix=cell.t_unix_start)
+    summary["salvaged"] = salvage_unfinished(rec_dir, since_unix=cell.t_unix_start, elsewhere=p.run_dir)
+    for entry in summary["salvaged"]:
+        if "error" in entry:
+            text = (f"recording {entry['file']} could not be salvaged: {entry['error']} (the file is kept: "
+                    "python -m services.recorder salvage FILE --out ELSEWHERE)")
+            summary["problems"].append(text)
+            summary["problems_by_kind"].setdefault("recording", []).append(text)
     summary["drills"] = cell.drills
     summary["heartbeat_gaps"] = cell.seen["heartbeat_gaps"]
+    sensor_faults = sim_report.get("sensor_faults", [])
+    if sensor_faults:  # the stand-in sensor's own faults: how the robot braked after each
+        trace = simcell.read_trace(p.trace_file) if p.trace_file.exists() else None
+        summary["sensor_faults"] = [
+            {**f, "braking": motion_metrics.braking_after(trace, f["at_unix"], p.spec.cycle.cycle_s,
+                                                          p.spec.limits.a_max)} for f in sensor_faults]
     if cell.kill_log:
         trace = simcell.read_trace(p.trace_file) if p.trace_file.exists() else None
         alive_log = cell.seen["alive_log"]
@@ -347,6 +385,30 @@ def summarise(cell: Cell, elapsed: float) -> dict:
         for f, (t, _) in zip(summary["faults"], cell.kill_log, strict=True):  # braking, not a zero step
             f["braking"] = motion_metrics.braking_after(trace, t, p.spec.cycle.cycle_s, p.spec.limits.a_max)
     return summary
+
+
+ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def last_error_line(log: Path) -> str:
+    """The last error a service's log holds: its own structured error line, else Zenoh's ERROR line
+    (a refused handshake says so there), shortened; '' when there is none or no log."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()[-400:]
+    except OSError:
+        return ""
+    zenoh_line = ""
+    for line in reversed(lines):
+        text = ANSI.sub("", line).strip()
+        if text.startswith("{") and '"level": "error"' in text:
+            try:
+                rec = json.loads(text)
+            except ValueError:
+                continue
+            return f"{rec.get('event', '')}: {rec.get('detail') or rec.get('error') or ''}"[:400]
+        if not zenoh_line and " ERROR " in text:
+            zenoh_line = "Zenoh: " + text[text.index(" ERROR ") + 7:][:200]
+    return zenoh_line
 
 
 def recorder_dir(config: Path | None) -> Path:
@@ -424,6 +486,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="real robot: robot_gw's RSI address (no stand-ins)")
     p.add_argument("--sensor", metavar="HOST", help="real sensor: the ATI's address (no stand-ins)")
     p.add_argument("--no-plot", action="store_true", help="skip the plot of the recording")
+    p.add_argument("--recordings", metavar="DIR",
+                   help="where the recorder writes its MCAP files (default: <run dir>/recordings)")
     p.add_argument("--at", action="append", default=[], type=plan.parse_at, metavar="SECONDS=COMMAND",
                    help="fault drill: run a shell COMMAND that many seconds after RSI_ON (repeatable), "
                         "e.g. to cut a network link")
@@ -431,6 +495,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    metavar="SERVICE=NETNS@ENDPOINT",
                    help="run SERVICE in network namespace NETNS (another host), connecting to the "
                         "router at ENDPOINT")
+    p.add_argument("--sensor-fault", action="append", default=[], type=plan.parse_sensor_fault,
+                   metavar="KIND@SECONDS[:DURATION]",
+                   help="fault drill of the stand-in sensor that many seconds after RSI_ON: stuck (its "
+                        "values freeze), spike (one sample reads 1030 N more), silent (it sends nothing); "
+                        "DURATION in s (repeatable)")
+    p.add_argument("--wrap", action="append", default=[], type=plan.parse_wrap, metavar="SERVICE=COMMAND",
+                   help="run SERVICE under a wrapper that execs it (env VAR=..., taskset, faketime, "
+                        "strace), e.g. to give one service a stepped clock")
     p.add_argument("--router-listen", action="append", default=[], metavar="ENDPOINT",
                    help="extra listen endpoint of the embedded router (for other hosts)")
     p.add_argument("--kill", action="append", default=[], type=plan.parse_kill, metavar="SERVICE@SECONDS",

@@ -20,6 +20,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -98,14 +99,60 @@ def scenario(name: str, duration: float | None = None) -> profiles.AnyProfile:
 SCENARIOS = ("default", "drag", "push", "hold", "soak", "pullback", "tilt", "continuous")
 
 
+SENSOR_FAULTS = ("stuck", "spike", "silent")
+SPIKE_N = 1030.0  # a one-sample overload along the sensor's x: above the supervisor's raw limit (900 N)
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """A fault of the sensor at scenario time ``at_s``: its values freeze (stuck), one sample reads
+    SPIKE_N more (spike), or nothing is sent (silent), for ``duration_s``."""
+
+    kind: str
+    at_s: float
+    duration_s: float = 0.0
+
+    def apply(self, ati: AtiStandIn) -> None:
+        """Make the stand-in do it, now."""
+        if self.kind == "stuck":
+            ati.freeze(self.duration_s)
+        elif self.kind == "spike":
+            ati.spike((SPIKE_N, 0.0, 0.0, 0.0, 0.0, 0.0))
+        else:
+            ati.mute(self.duration_s)
+
+
+def parse_sensor_fault(text: str) -> SensorFault:
+    """``KIND@SECONDS[:DURATION]`` (KIND: stuck, spike, silent) -> a SensorFault; ValueError if not."""
+    kind, sep, rest = text.partition("@")
+    at, _, dur = rest.partition(":")
+    if kind not in SENSOR_FAULTS or not sep:
+        raise ValueError(f"want KIND@SECONDS[:DURATION] with KIND one of {', '.join(SENSOR_FAULTS)}")
+    try:
+        t = float(at)
+        d = float(dur) if dur else (0.0 if kind == "spike" else 1.0)
+    except ValueError:
+        raise ValueError(f"{text!r}: SECONDS and DURATION are numbers of seconds") from None
+    if not (math.isfinite(t) and t >= 0 and math.isfinite(d) and 0 <= d <= 3600):
+        raise ValueError(f"{text!r}: SECONDS must be >= 0 and DURATION within 0-3600 s")
+    if kind != "spike" and d <= 0:
+        raise ValueError(f"{text!r}: a {kind} sensor needs a DURATION > 0")
+    if kind == "spike" and dur:
+        raise ValueError(f"{text!r}: a spike is one sample: no DURATION")
+    return SensorFault(kind, t, d)
+
+
 class SimCell:
     """KUKA + ATI + operator, coupled through the robot's pose."""
 
     def __init__(self, kuka: KukaOptions, ati: AtiStandIn, profile: profiles.AnyProfile,
                  payload: Load = SIM_PAYLOAD, stop_after: float | None = None,
                  mount_abc: tuple[float, float, float] = SIM_MOUNT_ABC,
-                 arm: CellArm | None = None, trace_path: Path | None = None) -> None:
+                 arm: CellArm | None = None, trace_path: Path | None = None,
+                 sensor_faults: tuple[SensorFault, ...] = ()) -> None:
         self.profile = profile
+        self.sensor_faults = sorted(sensor_faults, key=lambda f: f.at_s)  # still to come
+        self.faults_done: list[dict] = []  # when each was applied (scenario time and unix time)
         self.arm = arm  # closed-loop operator arm instead of the scripted push (sim/operator.py)
         self.stop_after = stop_after if stop_after is not None else profiles.duration(profile)
         self.payload = payload
@@ -118,7 +165,7 @@ class SimCell:
         self.cycles = CsvTrace(trace_path, TRACE_COLUMNS)  # unix time, IPOC, correction (mm, deg), RSol
         self._rsol = tuple(self.kuka.rsol)
         self._pose = self.kuka.pose_si()
-        self._physics: tuple[tuple[float, ...], np.ndarray, tuple[float, ...]] | None = None
+        self._physics: tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]] | None = None
         self._mount = physics.kuka_matrix(mount_abc)
         self._stopping = False
         ati.wrench_at = self.sensor_wrench
@@ -129,29 +176,29 @@ class SimCell:
             return [self.arm.last, 0.0, 0.0, 0.0, 0.0, 0.0]
         return profiles.wrench(self.profile, t_rel) if t_rel >= 0 else [0.0] * 6
 
-    def _pose_physics(self) -> tuple[np.ndarray, tuple[float, ...]]:
-        """Base-to-sensor matrix and the load's reading at the current pose, recomputed only when
-        the pose changed (the sensor asks at 1 kHz, the pose changes at 250 Hz)."""
+    def _pose_physics(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """Base-to-sensor rotation (9 floats, row-major) and the load's reading at the current pose,
+        recomputed only when the pose changed (the sensor asks at 1 kHz, the pose changes at 250 Hz)."""
         pose = self._pose
         cached = self._physics
         if cached is not None and cached[0] is pose:
             return cached[1], cached[2]
         r_base_sensor = physics.kuka_matrix(pose[3:6]) @ self._mount
         f_load, t_load = physics.load_wrench(r_base_sensor, self.payload)
-        to_sensor = r_base_sensor.T
+        to_sensor = tuple(float(v) for v in r_base_sensor.T.ravel())
         load = tuple(float(v) for v in (*f_load, *t_load))
         self._physics = (pose, to_sensor, load)
         return to_sensor, load
 
     def sensor_wrench(self, t: float) -> tuple[float, ...]:
-        """What the sensor reads now: the load's weight at the current pose plus the push."""
-        to_sensor, load = self._pose_physics()
+        """What the sensor reads now: the load's weight at the current pose plus the push (plain
+        floats: at 1 kHz a numpy product per sample was most of the stand-ins' CPU)."""
+        (r00, r01, r02, r10, r11, r12, r20, r21, r22), load = self._pose_physics()
         t_rel = (time.monotonic() - self.t0) if self.t0 is not None else -1.0
-        w = np.asarray(self.human_wrench(t_rel), dtype=float)
-        f_h = to_sensor @ w[0:3]
-        t_h = to_sensor @ w[3:6]
-        return (load[0] + f_h[0], load[1] + f_h[1], load[2] + f_h[2],
-                load[3] + t_h[0], load[4] + t_h[1], load[5] + t_h[2])
+        fx, fy, fz, tx, ty, tz = self.human_wrench(t_rel)
+        return (load[0] + r00 * fx + r01 * fy + r02 * fz, load[1] + r10 * fx + r11 * fy + r12 * fz,
+                load[2] + r20 * fx + r21 * fy + r22 * fz, load[3] + r00 * tx + r01 * ty + r02 * tz,
+                load[4] + r10 * tx + r11 * ty + r12 * tz, load[5] + r20 * tx + r21 * ty + r22 * tz)
 
     def _on_cycle(self, k: KukaStandIn) -> None:
         self._pose = k.pose_si()
@@ -163,6 +210,11 @@ class SimCell:
         if self.t0 is None:
             self.t0 = now
         t_rel = now - self.t0
+        while self.sensor_faults and t_rel >= self.sensor_faults[0].at_s:
+            fault = self.sensor_faults.pop(0)
+            fault.apply(self.ati)
+            self.faults_done.append({"kind": fault.kind, "at_s": round(t_rel, 4), "at_unix": time.time(),
+                                     "duration_s": fault.duration_s})
         if self.arm is not None:
             self.arm.force(t_rel, self._pose[0])
         push = float(np.linalg.norm(self.human_wrench(t_rel)))
@@ -208,7 +260,8 @@ class SimCell:
 
     def summary(self, rep: object) -> dict:
         """Report of the KUKA stand-in plus what the motion looked like."""
-        out = {"kuka": _as_dict(rep), "scenario": _phase_list(self.profile)}
+        out = {"kuka": _as_dict(rep), "scenario": _phase_list(self.profile),
+               "sensor_faults": self.faults_done}
         tr = self.trace.array()
         out["motion"] = motion_metrics(tr, self.profile, self.kuka.opts.cycle_s)
         out["motion"].update(settle.release_drift(tr, self.profile, self.kuka.opts.cycle_s))
@@ -291,6 +344,13 @@ def _stop_watchdog(stopper: Stopper) -> None:
     faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
 
 
+def _fault_arg(text: str) -> SensorFault:
+    try:
+        return parse_sensor_fault(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the simulated cell hardware for one scenario."""
     ap = argparse.ArgumentParser(prog="python -m sim.cell", description=__doc__.splitlines()[0])
@@ -313,6 +373,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="operator = closed-loop arm of this stiffness dragging 0.2 m along x and back")
     ap.add_argument("--cycle-ms", type=float, default=4.0,
                     help="the robot's RSI cycle, ms (hrc up passes the cell spec's, as a robot is set up)")
+    ap.add_argument("--sensor-fault", action="append", default=[], type=_fault_arg,
+                    metavar="KIND@T[:DURATION]",
+                    help="the sensor's own fault at scenario time T: stuck (values frozen), spike (one "
+                         f"sample {SPIKE_N:.0f} N more), silent (nothing sent); DURATION in s (repeatable)")
     ap.add_argument("--ipoc-step", type=int, default=None,
                     help="IPOC units per cycle (default: the cycle in ms)")
     args = ap.parse_args(argv)
@@ -336,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
     arm = None if stiffness is None else CellArm(stiffness, kuka.cycle_s, loop=continuous)
     stop_after = math.inf if continuous and args.duration is None else args.duration
     cell = SimCell(kuka, ati, scenario(args.scenario, args.duration), stop_after=stop_after, arm=arm,
-                   trace_path=args.trace)
+                   trace_path=args.trace, sensor_faults=tuple(args.sensor_fault))
 
     def rsi_on_again() -> bool:
         """Continuous: after an RSITimeout (robot_gw gone) wait for the go file again (RSI_ON)."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -35,7 +36,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-from common.units import DEG_PER_RAD, MM_PER_M, MS_PER_NS, NS_PER_S
+from core.units import DEG_PER_RAD, MM_PER_M, MS_PER_NS, NS_PER_S
+from sim import rsi_config
 from sim.spool import LatencyHistogram
 
 KSS_RSI_TIMEOUT = "KSS29002 RSITimeout"
@@ -260,7 +262,7 @@ class Report:
 
     cycles: int = 0
     replies_ok: int = 0
-    late: int = 0  # cycles without an acceptable reply by the deadline (what <Delay D> reports)
+    late: int = 0  # cycles without an acceptable reply by the deadline (<Delay D> reports these + skipped)
     max_consecutive_late: int = 0
     late_cycles: list[int] = field(default_factory=list)  # indices of the first 100 late cycles
     late_arrivals: int = 0  # replies with the right IPOC that arrived after the deadline
@@ -424,7 +426,9 @@ class KukaStandIn:
                 pkt = write_rob(
                     ipoc, self.pose, rsol=self.rsol if o.send_rsol else None,
                     aipos=o.start_axes if o.send_aipos else None,
-                    delay=rep.late if o.send_delay else None,
+                    # every cycle that had no reply in time: late ones and the ones this stand-in
+                    # skipped while its host stalled it (a real controller never skips: it counts them late)
+                    delay=rep.late + rep.sim_skipped_cycles if o.send_delay else None,
                     extras=_FIELD_EXTRAS if o.field_extras else (), rng=self._rng,
                 )
                 sent_real = time.time_ns()
@@ -592,6 +596,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
                    help="ask for SCHED_FIFO")
     p.add_argument("--report", metavar="FILE", help="write the report as JSON here")
+    p.add_argument("--rsi-config", metavar="FILE",
+                   help="the robot's RSI_EthernetConfig.xml (e.g. from hrc kuka-files): the gateway's "
+                        "address, "
+                        "SENTYPE, the correction and its HOLDON, the SEND list and a noted Timeout come from "
+                        "it, replacing --gateway, --sen-type, --correction-tag, --holdon and --timeout")
     return p
 
 
@@ -611,6 +620,17 @@ def main(argv: list[str] | None = None) -> int:
         delay_cycles=a.delay_cycles, start_pose=a.start_pose, field_extras=a.field_extras, vary=a.vary,
         seed=a.seed, realtime=a.realtime,
     )
+    if a.rsi_config:
+        try:
+            with open(a.rsi_config, "rb") as f:
+                rc = rsi_config.read_rsi_config(f.read())
+        except OSError as exc:
+            print(f"kuka stand-in: --rsi-config {a.rsi_config}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+        except rsi_config.RsiConfigError as exc:
+            print(f"kuka stand-in: --rsi-config {a.rsi_config}: {exc}", file=sys.stderr)
+            return 2
+        opts = dataclasses.replace(opts, **rc.kuka_options())  # type: ignore[arg-type]
     robot = KukaStandIn(opts)
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: robot.stop("signal"))

@@ -218,3 +218,90 @@ def test_non_finite_floats_are_recorded_as_null(tmp_path: Path) -> None:
     w.close()
     ((_, _, obj, _),) = assert_valid_mcap(Path(w.stats.files[0]))
     assert obj["force"] == [None, 0.0, None]
+
+
+FULL_DISK_SCRIPT = r"""
+import json, resource, signal, sys, time
+from pathlib import Path
+from common.messages import Keys, encode
+from common.samples import messages_of_every_type
+from services.recorder.config import RecorderConfig
+from services.recorder.writer import RecordingWriter
+out, limit, n = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # past the limit a write fails (EFBIG), as ENOSPC would
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+t = [1000.0]
+w = RecordingWriter(RecorderConfig(output_dir=str(out), chunk_bytes=4096, compression="none"), "wcell",
+                    clock=lambda: t[0])
+keys, sent, failed_seen = Keys("wcell"), 0, ""
+for seq in range(1, n + 1):
+    for key, msg in messages_of_every_type(keys, seq, 10 ** 18 + seq):
+        w.write(key, encode(msg), 10 ** 18 + seq)
+        sent += 1
+    t[0] += 0.01
+    w.tick()
+    failed_seen = failed_seen or w.failed
+w.close()
+s = w.stats
+print(json.dumps({"sent": sent, "messages": s.messages, "lost": s.lost, "write_errors": s.write_errors,
+                  "failed": failed_seen, "files": s.files}))
+"""
+
+
+def test_a_full_disk_keeps_the_file_up_to_its_last_whole_chunk_and_counts_the_rest(tmp_path: Path) -> None:
+    """A write that the kernel refuses (here the file-size limit, EFBIG; a full disk gives ENOSPC the
+    same way): no exception leaves the writer, the file is cut back to its last whole chunk, what
+    could not be written is counted, and a salvage gets back exactly what was counted as written."""
+    import subprocess
+    import sys
+
+    limit = 120_000
+    res = subprocess.run([sys.executable, "-c", FULL_DISK_SCRIPT, str(tmp_path / "rec"), str(limit), "400"],
+                         capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1], timeout=60)
+    assert res.returncode == 0, res.stderr[-3000:]
+    r = json.loads(res.stdout.strip().splitlines()[-1])
+    assert r["write_errors"] >= 1 and "large" in r["failed"].lower(), r  # EFBIG: "File too large"
+    assert r["lost"] > 0 and r["messages"] > 0
+    files = [Path(f) for f in r["files"] if Path(f).exists()]
+    assert files and all(f.stat().st_size <= limit for f in files)
+    kept = 0
+    for f in files:
+        dst = tmp_path / (f.stem + ".salvaged.mcap")
+        kept += salvage(f, dst).messages
+        assert_valid_mcap(dst)
+    assert kept == r["messages"], r  # what it counted written is what the file holds
+
+
+def test_memory_holds_the_open_chunk_not_an_index_per_chunk_of_the_file(tmp_path: Path) -> None:
+    """Each closed chunk's index goes to an unnamed temporary file until the summary is written: the
+    writer's memory does not grow with the length of the file (it did by about 1 KB a chunk of this
+    traffic, more with more channels, at 5 chunks a second), and the finished file's summary holds
+    every chunk index."""
+    import gc
+    import tracemalloc
+
+    clock = FakeClock()
+    w = make_writer(tmp_path, clock, compression="none")
+    t0 = time.time_ns()
+
+    def chunks(n: int, start: int) -> None:
+        for i in range(start, start + n):
+            for key, msg in messages_of_every_type(KEYS, i, t0 + i):
+                w.write(key, encode(msg), t0 + i)
+            clock.t += 0.25  # past chunk_max_s: every round is its own chunk
+            w.tick()
+
+    chunks(200, 1)  # warm-up: every channel, schema and route exists
+    gc.collect()
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    chunks(3000, 201)
+    gc.collect()
+    grown = sum(s.size_diff for s in tracemalloc.take_snapshot().compare_to(before, "filename"))
+    tracemalloc.stop()
+    assert grown < 300_000, f"{grown} bytes for 3000 chunks"  # kept in memory: 2.8 MB
+    w.close()
+    with open(w.stats.files[0], "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) == 3200 == w.stats.chunks
+    assert sum(1 for _ in assert_valid_mcap(Path(w.stats.files[0]))) == w.stats.messages

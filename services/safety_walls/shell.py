@@ -26,9 +26,10 @@ from common.messages import (
     Wrench,
     decoder,
     encode,
+    new_epoch,
 )
 from common.runner import Service
-from common.units import NS_PER_S
+from core.units import NS_PER_S
 from services.safety_walls.config import SafetyConfig
 from services.safety_walls.supervisor import SafetySupervisor
 
@@ -45,7 +46,7 @@ class SafetyShell:
         self.config = config
         self.sup = SafetySupervisor(config)
         self.lock = threading.Lock()  # callbacks may run on several Zenoh threads
-        self.epoch = time.time_ns()
+        self.epoch = new_epoch()  # this run's identity (not a time: clocks step)
         self.ipoc_per_cycle = config.ipoc_per_cycle  # the cell spec's
         self.seq = 0
         self.status_seq = 0
@@ -82,8 +83,9 @@ class SafetyShell:
         msg = decode_or_count(sample, self._dec_wrench, self.health)
         if msg is not None:
             self.wrench_box.set(msg)
-            with self.lock:
-                self.sup.observe_wrench(msg)
+            state = self.state_box.get()[0]
+            with self.lock:  # every record the message carries, at the newest pose
+                self.sup.observe_wrench(msg, state.pose if state is not None else None)
 
     def _on_sensor_alive(self, sample: zenoh.Sample) -> None:
         self.sensor_present = sample.kind == zenoh.SampleKind.PUT
@@ -172,6 +174,9 @@ class SafetyShell:
     def _refresh_health(self, h: HealthState) -> None:
         h.ok = not self.sup.latched and not self.cycle.reported
         h.counters["latched"] = int(self.sup.latched)
+        h.counters["samples_checked"] = self.sup.samples_checked
+        h.counters["sensor_frozen"] = int(self.sup.liveness.frozen)
+        h.counters["sensor_frozen_events"] = self.sup.liveness.events
         h.counters.update(self.cycle.counters())
 
     def run(self) -> None:

@@ -2,21 +2,27 @@
 # A base image for deploy/Dockerfile made from Debian packages alone, for hosts that cannot pull
 # python:3.11-slim (no container registry reachable: air-gapped factory networks, this CI).
 #
-#   scripts/base-image.sh [--tag TAG] [--suite SUITE] [--mirror URL] [--workdir DIR] [--rebuild]
+#   scripts/base-image.sh [--tag TAG] [--suite SUITE] [--mirror URL] [--workdir DIR] [--cache DIR]
+#                         [--rebuild]
 #   docker build -f deploy/Dockerfile --build-arg BASE_IMAGE=TAG -t hrc-admittance:0.1.0 .
 #
 # debootstrap (minbase) of Debian bookworm with python3 (3.11), python3-venv and ca-certificates,
 # apt's caches and lists removed, imported with `docker import`. The Dockerfile makes its own venv
 # on that python3. The mirror may be a local one (an apt mirror or proxy on the factory network).
 # Needs root, debootstrap and a running Docker engine. An image of this TAG whose recipe label
-# matches is reused (printed as such) unless --rebuild: the debootstrap takes about a minute.
+# matches is reused (printed as such) unless --rebuild: the debootstrap takes one to two minutes.
+# The downloaded packages are kept as a debootstrap tarball in the cache directory (--cache, default
+# $HRC_CACHE_DIR or /var/cache/hrc; outside the repository), so that an engine without the image
+# bootstraps again without the network; --rebuild downloads them anew. Downloads are retried.
 set -euo pipefail
 
 TAG=hrc-base:bookworm
 SUITE=bookworm
 MIRROR=http://deb.debian.org/debian
 WORKDIR=""
+CACHE=${HRC_CACHE_DIR:-/var/cache/hrc}
 REBUILD=0
+TRIES=3
 PACKAGES=python3,python3-venv,ca-certificates
 
 usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//'; }
@@ -28,6 +34,7 @@ while [ $# -gt 0 ]; do
     --suite) SUITE=${2:?--suite needs a value}; shift 2 ;;
     --mirror) MIRROR=${2:?--mirror needs a value}; shift 2 ;;
     --workdir) WORKDIR=${2:?--workdir needs a value}; shift 2 ;;
+    --cache) CACHE=${2:?--cache needs a value}; shift 2 ;;
     --rebuild) REBUILD=1; shift ;;
     -h|--help) usage; exit 0 ;;
     *) usage >&2; die "unknown argument: $1" ;;
@@ -62,12 +69,37 @@ cleanup() {
 trap cleanup EXIT
 rm -rf "$ROOTFS"
 
-echo "base-image: debootstrap $SUITE ($PACKAGES) from $MIRROR"
 start=$(date +%s)
-if ! debootstrap --variant=minbase --include="$PACKAGES" "$SUITE" "$ROOTFS" "$MIRROR" \
-     > "$WORKDIR/debootstrap.log" 2>&1; then
+DEBS="$CACHE/debootstrap-$SUITE-$RECIPE_ID.tgz"  # the packages debootstrap downloaded, for this recipe
+mkdir -p "$CACHE"
+if [ "$REBUILD" -eq 1 ] || [ ! -s "$DEBS" ]; then
+  echo "base-image: downloading the packages of $SUITE ($PACKAGES) from $MIRROR into $DEBS"
+  ok=0
+  for try in $(seq 1 "$TRIES"); do
+    rm -rf "$ROOTFS"
+    if debootstrap --variant=minbase --include="$PACKAGES" --make-tarball="$DEBS.part" "$SUITE" "$ROOTFS" \
+         "$MIRROR" > "$WORKDIR/debootstrap-download.log" 2>&1; then
+      ok=1; break
+    fi
+    echo "base-image: download attempt $try of $TRIES failed: $(tail -1 "$WORKDIR/debootstrap-download.log")" >&2
+    [ "$try" -lt "$TRIES" ] && sleep $(( 10 * try ))
+  done
+  if [ "$ok" -eq 0 ]; then
+    rm -f "$DEBS.part"
+    tail -20 "$WORKDIR/debootstrap-download.log" >&2
+    die "debootstrap could not download $SUITE from $MIRROR ($TRIES attempts; log above)"
+  fi
+  mv "$DEBS.part" "$DEBS"
+else
+  echo "base-image: the packages of $SUITE from the cache ($DEBS)"
+fi
+rm -rf "$ROOTFS"
+echo "base-image: debootstrap $SUITE ($PACKAGES) from $DEBS"
+if ! debootstrap --variant=minbase --include="$PACKAGES" --unpack-tarball="$DEBS" "$SUITE" "$ROOTFS" \
+     "$MIRROR" > "$WORKDIR/debootstrap.log" 2>&1; then
   tail -20 "$WORKDIR/debootstrap.log" >&2
-  die "debootstrap of $SUITE failed (log above)"
+  rm -f "$DEBS"  # a cache that does not bootstrap is not kept: the next run downloads again
+  die "debootstrap of $SUITE from $DEBS failed (log above; the cached packages removed)"
 fi
 # What only the bootstrap needed: downloaded packages, package lists, manuals.
 rm -rf "$ROOTFS"/var/cache/apt/archives/*.deb "$ROOTFS"/var/lib/apt/lists/* "$ROOTFS"/usr/share/man/* \

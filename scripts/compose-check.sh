@@ -59,7 +59,9 @@ done
 mkdir -p "$OUT/logs"
 OUT=$(cd "$OUT" && pwd)
 START=$(date +%s)
-phase() { say "[$(( $(date +%s) - START )) s] $*"; }
+PHASES=()  # name=seconds since the start, merged into compose-check.json at the end
+LOAD_START=$(cut -d' ' -f1-3 /proc/loadavg)
+phase() { PHASES+=("$*=$(( $(date +%s) - START ))"); say "[$(( $(date +%s) - START )) s] $*"; }
 cleanup() {
   [ -n "$WORK" ] && rm -rf "$WORK"
   if [ -n "$DOCKERD_PID" ] && [ "$KEEP_ENGINE" -eq 0 ]; then
@@ -75,10 +77,23 @@ need_install() {
   [ "$(id -u)" -eq 0 ] || die "$1 is missing; installing it needs root"
   command -v apt-get >/dev/null || die "$1 is missing and this host has no apt-get: install it by hand"
 }
+# apt on a flaky network: apt's own retries per file, and the whole step tried again, the reason
+# printed (a CI run on a fresh machine must fail for the network only when it stays down).
+APT_OPTS=(-o Acquire::Retries=5 -o Acquire::http::Timeout=30)
+retry() {  # retry WHAT CMD...: three attempts 10 and 20 s apart, the last output kept
+  local what=$1 try out; shift
+  for try in 1 2 3; do
+    if out=$("$@" 2>&1); then return 0; fi
+    say "$what: attempt $try of 3 failed: $(printf '%s' "$out" | grep -v '^debconf' | tail -2 | tr '\n' ' ')"
+    [ "$try" -lt 3 ] && sleep $(( 10 * try ))
+  done
+  die "$what failed 3 times (last: $(printf '%s' "$out" | tail -1))"
+}
 APT_UPDATED=0
 apt_install() {
-  if [ "$APT_UPDATED" -eq 0 ]; then apt-get update -qq >/dev/null; APT_UPDATED=1; fi
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$@" >/dev/null
+  if [ "$APT_UPDATED" -eq 0 ]; then retry "apt-get update" apt-get "${APT_OPTS[@]}" update -qq; APT_UPDATED=1; fi
+  retry "apt-get install $*" env DEBIAN_FRONTEND=noninteractive \
+    apt-get "${APT_OPTS[@]}" install -y -qq --no-install-recommends "$@"
 }
 phase "checking the tools"
 if ! command -v dockerd >/dev/null; then
@@ -99,9 +114,11 @@ Components: main
 Signed-By: /usr/share/keyrings/debian-archive-keyring.gpg
 EOF
   printf 'Package: *\nPin: release n=trixie\nPin-Priority: 1\n' > /etc/apt/preferences.d/hrc-trixie.pref
-  apt-get update -qq -o Dir::Etc::sourcelist=/etc/apt/sources.list.d/hrc-trixie.sources \
-    -o Dir::Etc::sourceparts=- -o APT::Get::List-Cleanup=0 >/dev/null
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends docker-compose/trixie >/dev/null
+  retry "apt-get update (trixie)" apt-get "${APT_OPTS[@]}" update -qq \
+    -o Dir::Etc::sourcelist=/etc/apt/sources.list.d/hrc-trixie.sources \
+    -o Dir::Etc::sourceparts=- -o APT::Get::List-Cleanup=0
+  retry "apt-get install docker-compose/trixie" env DEBIAN_FRONTEND=noninteractive \
+    apt-get "${APT_OPTS[@]}" install -y -qq --no-install-recommends docker-compose/trixie
   docker compose version >/dev/null 2>&1 || die "docker compose still does not answer after installing docker-compose"
 fi
 docker compose version
@@ -153,8 +170,13 @@ CA_COPY="$REPO/deploy/build-ca/compose-check-host.crt"
 HOST_CA=${SSL_CERT_FILE:-/etc/ssl/certs/ca-certificates.crt}
 if [ -f "$HOST_CA" ]; then cp "$HOST_CA" "$CA_COPY"; fi
 build_rc=0
-DOCKER_BUILDKIT=0 docker build --network host -f "$REPO/deploy/Dockerfile" --build-arg BASE_IMAGE="$BASE_IMAGE" \
-  -t "$IMAGE" "$REPO" > "$OUT/logs/build.log" 2>&1 || build_rc=$?
+for try in 1 2; do  # a second attempt for a download that failed (pip retries each file itself too)
+  build_rc=0
+  DOCKER_BUILDKIT=0 docker build --network host -f "$REPO/deploy/Dockerfile" --build-arg BASE_IMAGE="$BASE_IMAGE" \
+    -t "$IMAGE" "$REPO" > "$OUT/logs/build.log" 2>&1 || build_rc=$?
+  [ "$build_rc" -eq 0 ] && break
+  [ "$try" -eq 1 ] && { say "the image build failed (exit $build_rc): $(tail -1 "$OUT/logs/build.log"); trying again in 15 s"; sleep 15; }
+done
 rm -f "$CA_COPY"
 if [ "$build_rc" -ne 0 ]; then tail -15 "$OUT/logs/build.log" >&2 || true; die "the image build failed (log above, $OUT/logs/build.log)"; fi
 # The router: eclipse/zenoh where the engine has it or can pull it, else this project's image.
@@ -171,6 +193,21 @@ if ! docker run --rm --network host --ulimit rtprio=95 --entrypoint true "$IMAGE
   say "this runtime cannot raise RLIMIT_RTPRIO: deploy/overrides/no-rtprio.yml (SCHED_FIFO from SYS_NICE alone)"
   FILES+=(-f "$REPO/deploy/overrides/no-rtprio.yml")
   SAFETY_FILES+=(-f "$REPO/deploy/overrides/no-rtprio.safety-host.yml")
+fi
+# The outside observer's path at SCHED_FIFO (the router 20, the watching monitor 10): at normal
+# priority behind the cell's SCHED_FIFO processes on a loaded host, the monitor saw 57-73 of the
+# robot's 250 states a second. Only for the router from this image (its command takes chrt), and
+# only where this runtime lets a container have SCHED_FIFO at all.
+MONITOR_FIFO=0
+if [[ " ${FILES[*]} " == *router-image.yml* ]] \
+   && docker run --rm --network host --user 0:0 --cap-drop ALL --cap-add SYS_NICE \
+        $([ "$RT_GROUP" -eq 1 ] && echo --cpu-rt-runtime=10000) --entrypoint chrt "$IMAGE" --fifo 20 true \
+        >/dev/null 2>&1; then
+  say "the router and the watching monitor at SCHED_FIFO 20 and 10 (deploy/overrides/router-fifo.yml)"
+  FILES+=(-f "$REPO/deploy/overrides/router-fifo.yml")
+  MONITOR_FIFO=10
+else
+  say "the router and the watching monitor at normal priority (SCHED_FIFO not granted to the router here)"
 fi
 if [ "$RT_GROUP" -eq 1 ]; then
   say "kernel with CONFIG_RT_GROUP_SCHED: deploy/overrides/rt-group-sched.yml (a real-time budget per container)"
@@ -203,7 +240,20 @@ rc=0
 (cd "$REPO" && "$PY" scripts/compose_drill.py --out "$OUT" "${drill_files[@]}" \
   --monitor-file "$REPO/deploy/compose.monitor-host.yml" --env-file "$REPO/deploy/sim.env" \
   --pki "$WORK/pki" --zenoh-dir "$WORK/zenoh" --config-dir "$WORK/config" --image "$IMAGE" \
-  --monitor-zenoh "$WORK/host-zenoh/monitor.json5" \
+  --monitor-zenoh "$WORK/host-zenoh/monitor.json5" --monitor-fifo "$MONITOR_FIFO" \
   --cell-spec "$WORK/config/cell.yaml" --hrc "$REPO/.venv/bin/hrc" --python "$PY") || rc=$?
 phase "done (exit $rc)"
+# What the whole run took, by phase, and the host's load around it (the timing goals depend on it).
+if [ -f "$OUT/compose-check.json" ]; then
+  "$PY" - "$OUT/compose-check.json" "$(( $(date +%s) - START ))" "$LOAD_START" "$(cut -d' ' -f1-3 /proc/loadavg)" \
+    "${PHASES[@]}" <<'PYEOF' || say "could not add the timings to compose-check.json"
+import json, sys
+path, total, load0, load1, *phases = sys.argv[1:]
+data = json.load(open(path))
+data["total_s"] = int(total)
+data["phases_started_s"] = {p.rsplit("=", 1)[0]: int(p.rsplit("=", 1)[1]) for p in phases}
+data["load_avg"] = {"start": load0, "end": load1}
+open(path, "w").write(json.dumps(data, indent=2) + "\n")
+PYEOF
+fi
 exit "$rc"

@@ -86,8 +86,8 @@ class Monitor:
         self.snaps: list[dict] = []
         self.lock = threading.Lock()
         self.file = out.open("w")
-        # At normal priority, as a person's monitor runs: at SCHED_FIFO (tried) it took the CPU of
-        # the recorder, the router and the other containers at normal priority on a 2-core host.
+        # At SCHED_FIFO only with the router at SCHED_FIFO above it (--monitor-fifo): a monitor at
+        # SCHED_FIFO behind a router at normal priority took the router's CPU on a 2-core host.
         self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.stderr: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()
@@ -208,6 +208,10 @@ class Drill:
         argv = [self.a.hrc, "monitor", "--cell", self.a.cell, "--zenoh", str(self.a.monitor_zenoh),
                 "--mode", "client", "--connect", self.a.connect,
                 "--json", "--interval", str(MONITOR_INTERVAL_S)]
+        if self.a.monitor_fifo:  # below the router (20) and the cycle (30-40), above normal priority
+            argv = ["chrt", "--fifo", str(self.a.monitor_fifo), *argv]
+        self.result["monitor_scheduling"] = (f"SCHED_FIFO {self.a.monitor_fifo}" if self.a.monitor_fifo
+                                             else "SCHED_OTHER")
         self.monitor = Monitor(argv, self.out / "monitor.jsonl")
         self.monitor.wait_for(lambda s: s.get("robot", {}).get("states", 0) > 0, 30,
                               "robot/state at the monitor")
@@ -489,6 +493,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="the cell spec the containers mount (its cycle.ipoc_per_cycle)")
     ap.add_argument("--hrc", required=True, help="the venv's hrc command")
     ap.add_argument("--python", default=sys.executable)
+    ap.add_argument("--monitor-fifo", type=int, default=0, metavar="PRIO",
+                    help="run the watching hrc monitor at SCHED_FIFO PRIO (chrt; 0: normal priority); "
+                         "only with the router at SCHED_FIFO above it (deploy/overrides/router-fifo.yml)")
     ap.add_argument("--skip-layouts", action="store_true", help="only the one-host cell")
     args = ap.parse_args(argv)
     from common.cell import load_cell

@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import msgspec
 import pytest
 import yaml
 import zenoh
@@ -148,7 +149,23 @@ def test_real_time_budgets_fit_the_daemons_and_cover_every_fifo_container(base: 
     assert 0 < sum(budgets.values()) <= daemon
     services = compose(DEPLOY / base)["services"]
     fifo = {n for n, s in services.items() if "SYS_NICE" in s.get("cap_add", [])}
+    if base == "docker-compose.yml":  # and the router, where router-fifo.yml puts it at SCHED_FIFO
+        fifo |= {n for n, s in compose(DEPLOY / "overrides" / "router-fifo.yml")["services"].items()
+                 if "SYS_NICE" in s.get("cap_add", [])}
     assert set(budgets) == fifo, "every container that may ask for SCHED_FIFO needs a budget"
+
+
+def test_the_router_at_sched_fifo_runs_the_router_images_command_below_the_cycles_priorities() -> None:
+    fifo = compose(DEPLOY / "overrides" / "router-fifo.yml")["services"]["router"]
+    image = compose(DEPLOY / "overrides" / "router-image.yml")["services"]["router"]
+    cmd = fifo["command"]
+    assert cmd[:2] == ["chrt", "--fifo"] and cmd[3:] == image["command"], cmd
+    cycle = {n: f.default for n, t in CONFIG_TYPES.items() for f in msgspec.structs.fields(t)
+             if f.name == "rt_priority"}  # the deploy configs leave each at its default
+    assert set(cycle) == {"sensor_gw", "controller", "safety_walls", "robot_gw"}, cycle
+    assert not any("rt_priority" in (DEPLOY / "config" / f"{n}.yaml").read_text() for n in cycle)
+    assert 0 < int(cmd[2]) < min(cycle.values()), (cmd[2], cycle)
+    assert fifo["user"] == "0:0" and fifo["cap_drop"] == ["ALL"] and fifo["cap_add"] == ["SYS_NICE"]
 
 
 def test_the_router_override_runs_the_same_config_and_checks_the_port_it_listens_on() -> None:

@@ -18,5 +18,7 @@ services:
     cpu_rt_runtime: 200000
   safety_walls:
     cpu_rt_runtime: 200000
+  router:  # used only with router-fifo.yml (the router at SCHED_FIFO 20): a few % of a CPU
+    cpu_rt_runtime: 50000
   sim:  # the KUKA stand-in keeps the robot's clock at SCHED_FIFO 30, its sensor threads at 29
     cpu_rt_runtime: 150000

@@ -52,3 +52,73 @@ def test_a_recording_reads_to_its_end_only_when_whole(tmp_path: Path) -> None:
     cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
     got = drill().read_mcap(cut)
     assert not got["read_to_end"] and got["error"], got
+
+
+class _Snaps:
+    """The drill's Monitor as far as its braking judgement reads it: snapshots in a time window."""
+
+    def __init__(self, snaps: list[dict]) -> None:
+        self.snaps = snaps
+
+    def between(self, t0: float, t1: float) -> list[dict]:
+        return [s for s in self.snaps if t0 <= s["t_unix"] <= t1]
+
+
+def _cell(service: str, t_kill: float, *, stops_at: float | None, braking: bool, back_at: float,
+          step: float = 0.25) -> list[dict]:
+    """Monitor snapshots every ``step`` s around a kill of ``service`` at ``t_kill``: the robot at
+    0.05 m/s until ``stops_at`` (None: it never stops), robot/state at 250 Hz, every state braking
+    after the kill if ``braking``, the service's liveliness token gone from the kill to ``back_at``."""
+    snaps, states, brakes = [], 0, 0
+    t = t_kill - 2.0
+    while t < back_at + 3.0:
+        states += round(250 * step)
+        if braking and t > t_kill:
+            brakes += round(250 * step)
+        still = stops_at is not None and t >= stops_at
+        snaps.append({"t_unix": t, "alive": {service: not (t_kill < t < back_at)},
+                      "robot": {"speed_mps": 0.0 if still else 0.05, "age_s": 0.01, "states": states,
+                                "braking_states": brakes},
+                      "safety": {"ok": True}})
+        t += step
+    return snaps
+
+
+def _judge(service: str, snaps: list[dict], t_kill: float, t_healthy: float) -> tuple[dict, list[str]]:
+    mod = drill()
+    d = object.__new__(mod.Drill)
+    d.monitor = _Snaps(snaps)
+    d.result = {"failures": []}
+    rec: dict = {}
+    d.braking(service, rec, t_kill, t_healthy)
+    return rec, d.result["failures"]
+
+
+def test_the_drill_counts_a_stop_only_if_the_robot_came_to_rest_and_held_still_braking() -> None:
+    t_kill = 1000.0
+    rec, failures = _judge("controller", _cell("controller", t_kill, stops_at=t_kill + 0.3, braking=True,
+                                                back_at=t_kill + 6), t_kill, t_kill + 8)
+    assert rec["braked"] and not failures, (rec, failures)
+    assert 0 < rec["at_rest_within_s"] <= 1.0, rec
+    # still moving while the controller was gone: not braked, and a failure that says so
+    rec, failures = _judge("controller", _cell("controller", t_kill, stops_at=None, braking=True,
+                                                back_at=t_kill + 6), t_kill, t_kill + 8)
+    assert rec["braked"] is False and failures and "braked False, expected True" in failures[0], failures
+    # at rest but late (2 s after the kill, the goal is 1 s): not braked
+    rec, failures = _judge("safety_walls", _cell("safety_walls", t_kill, stops_at=t_kill + 2.0, braking=True,
+                                                  back_at=t_kill + 6), t_kill, t_kill + 8)
+    assert rec["braked"] is False and failures, rec
+    # at rest with no braking state and no supervisor holding: not a stop by the cell
+    rec, failures = _judge("sensor_gw", _cell("sensor_gw", t_kill, stops_at=t_kill + 0.3, braking=False,
+                                               back_at=t_kill + 6), t_kill, t_kill + 8)
+    assert rec["braked"] is False and failures, rec
+
+
+def test_the_drill_expects_no_stop_when_the_recorder_dies() -> None:
+    t_kill = 1000.0
+    rec, failures = _judge("recorder", _cell("recorder", t_kill, stops_at=None, braking=False,
+                                              back_at=t_kill + 6), t_kill, t_kill + 8)
+    assert rec["braking_expected"] is False and rec["braked"] is False and not failures, (rec, failures)
+    rec, failures = _judge("recorder", _cell("recorder", t_kill, stops_at=t_kill + 0.3, braking=True,
+                                              back_at=t_kill + 6), t_kill, t_kill + 8)
+    assert rec["braked"] is True and failures and "expected False" in failures[0], (rec, failures)

@@ -42,6 +42,6 @@ services:
       test: ["CMD", "python", "-m", "hrc.health", "safety_walls", "--cell", "${HRC_CELL:-cell1}",
              "--zenoh", "/etc/hrc/zenoh/monitor.json5", "--connect", "tls/${HRC_ROUTER_HOST}:7447"]
       interval: 5s
-      timeout: 4s
+      timeout: 10s  # as the cell host's (docker-compose.yml, x-health)
       retries: 3
       start_period: 20s

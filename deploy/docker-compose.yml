@@ -52,7 +52,7 @@ x-realtime: &realtime
 
 x-health: &health
   interval: 5s
-  timeout: 4s
+  timeout: 10s  # a check is a new Python process opening a TLS session: over 4 s on a loaded 2-core host
   retries: 3
   start_period: 20s
 

@@ -388,7 +388,7 @@ class Drill:
         assert self.monitor is not None
         self.monitor.wait_for(lambda s: all(s["alive"].values()), 60,
                               "every service alive before the monitor host")
-        res = run([*mon, "run", "--rm", "-T", "monitor", *command], env=env, check=False, timeout=90)
+        res = run([*mon, "run", "--rm", "-T", "monitor", *command], env=env, check=False, timeout=180)
         rec["exit_code"] = res.returncode
         lines = [ln for ln in res.stderr.splitlines() if ln.startswith("hrc monitor:")]
         rec["verdict"] = lines[-1] if lines else ""

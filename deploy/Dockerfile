@@ -23,8 +23,9 @@ RUN python3 -m venv /opt/build
 COPY deploy/build-ca/ /tmp/build-ca/
 COPY deploy/wheels/ /tmp/local-wheels/
 # 1. The dependencies and the build backend, from pyproject.toml alone: this layer stays cached while
-#    only the sources change.
-COPY pyproject.toml README.md ./
+#    only the sources change (README.md, which the package's metadata names, comes in step 2: an
+#    edit of it rebuilt this layer, every wheel fetched from the index again).
+COPY pyproject.toml ./
 RUN set -eu; \
     if ls /tmp/build-ca/*.crt >/dev/null 2>&1; then \
       cat /tmp/build-ca/*.crt > /tmp/pip-ca.pem; export PIP_CERT=/tmp/pip-ca.pem; fi; \
@@ -34,6 +35,7 @@ print("\n".join(p["project"]["dependencies"] + p["build-system"]["requires"]))' 
     /opt/build/bin/pip wheel --no-cache-dir --find-links /tmp/local-wheels --wheel-dir /wheels \
       -r /tmp/requirements.txt
 # 2. The package itself, built offline against the wheels of step 1.
+COPY README.md ./
 COPY common ./common
 COPY core ./core
 COPY sim ./sim

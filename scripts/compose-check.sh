@@ -11,7 +11,9 @@
 # (--iptables=false --ip6tables=false --bridge=none: every service uses the host's network; plus a
 # real-time budget where the kernel has CONFIG_RT_GROUP_SCHED); builds the image on python:3.11-slim
 # or, where that cannot be pulled, on a base made from Debian packages (scripts/base-image.sh),
-# giving the build the host's CA bundle (a proxy that re-signs TLS); then runs
+# giving the build the host's CA bundle (a proxy that re-signs TLS); picks the overrides by probing
+# the host (the router from this image, at SCHED_FIFO 20 with the watching monitor at 10 where a
+# container may have SCHED_FIFO; no rtprio limit; a real-time budget per container); then runs
 # scripts/compose_drill.py with the project's venv (bash scripts/setup.sh makes it).
 #
 # DIR gets compose-check.json (what was measured and every failure), monitor.jsonl (the monitor's
@@ -33,7 +35,7 @@ IMAGE=${HRC_IMAGE:-hrc-admittance:0.1.0}
 BASE_TAG=hrc-base:bookworm
 DOCKERD_RT_US=900000  # the daemon's real-time budget (µs per s) on a CONFIG_RT_GROUP_SCHED kernel
 
-usage() { sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//'; }
+usage() { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; }
 die() {
   echo "compose-check: $*" >&2
   if [ -n "${OUT:-}" ] && [ -d "$OUT" ]; then  # the JSON says why, as the drill's does

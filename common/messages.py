@@ -20,6 +20,17 @@ from core.identify import IdentifyReport
 from core.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
 from core.vectors import ONE6, ZERO6, Intention, Vec3, Vec6, Zone
 
+STATUS_OUT_OF_RANGE = (1 << 27) | (1 << 30)
+"""The RDT status bits (gage out of range, F/T out of range) that ForceSample.status and
+Wrench.status pass on as the sensor sent them: a reading beyond the sensor's range, so the force is
+at least the range (far above any limit) and the numbers are not it. Such a record is invalid (zero
+force) and, for the supervisor, an overload: it latches (docs/RDT.md)."""
+
+
+def out_of_range(status: int) -> bool:
+    """Whether an RDT status word says the reading was beyond the sensor's range (saturated)."""
+    return bool(status & STATUS_OUT_OF_RANGE)
+
 
 class ForceSample(msgspec.Struct, frozen=True, array_like=True):
     """One earlier record carried by a Wrench message: what every check of every sample needs."""

@@ -9,11 +9,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.cell import CellSpec
-from common.messages import ZERO6, ForceSample, MotionCommand, RobotState, Wrench, Zone
+from common.messages import STATUS_OUT_OF_RANGE, ZERO6, ForceSample, MotionCommand, RobotState, Wrench, Zone
 from core.payload import PayloadParams
 from core.walls import WallAxis, WallParams
 from services.safety_walls.config import SafetyConfig
 from services.safety_walls.supervisor import SafetySupervisor, supervisor_params
+from services.sensor_gw.rdt import Status
 
 MS = 1_000_000
 TS = 0.004
@@ -167,6 +168,25 @@ def test_one_overloaded_record_among_earlier_ones_latches_when_it_arrives() -> N
     assert sup.latched and "raw force 1030 N" in sup.latch_reason
     assert sup.samples_checked == 12
     assert not fresh(sup, cmd((1e-5, 0, 0, 0, 0, 0)), w=msg).approved
+
+
+def test_a_saturated_record_latches_at_once_and_other_invalid_ones_only_in_a_long_run() -> None:
+    """A reading beyond the sensor's range comes as an invalid record (zero force, the RDT out-of-range
+    bits set): the true force is at least the range, so it is an overload, not a missing sample."""
+    saturated = ForceSample(11, 11, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), False,
+                            int(Status.FT_OUT_OF_RANGE | Status.ERROR), 11 * MS)
+    busy = ForceSample(11, 11, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), False, int(Status.BUSY | Status.ERROR),
+                       11 * MS)
+    calm = [ForceSample(k, k, (20.0 + 0.01 * k, 0.0, 0.0), (0.0, 0.0, 0.0), True, 0, k * MS)
+            for k in range(10)]
+    for bad, latches in ((saturated, True), (busy, False)):
+        sup = SafetySupervisor(supervisor_params(CONFIG))
+        msg = msgspec.structs.replace(wrench(), earlier=(*calm, bad), ft_sequence=12, recv_ns=12 * MS)
+        sup.observe_wrench(msg, None)  # before any robot state too: nothing may start moving after it
+        assert sup.latched is latches, bad
+        if latches:
+            assert "beyond the sensor's range" in sup.latch_reason
+    assert STATUS_OUT_OF_RANGE == int(Status.FT_OUT_OF_RANGE | Status.GAGE_OUT_OF_RANGE)  # the codec's bits
 
 
 def test_frozen_sensor_data_holds_until_it_moves_again() -> None:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from common.messages import ParamChange, RobotState, Vec6, Wrench
+from common.messages import ParamChange, RobotState, Vec6, Wrench, out_of_range
 from core.admittance import AdmittanceModel, StepOut, make_model
 from core.frames import abc_to_matrix
 from core.params import ModelParams
@@ -91,6 +91,8 @@ class ControllerCore:
         samples = wrench.samples()
         for s in samples:
             self.liveness.observe(s)
+            if not self.overload and out_of_range(s.status):  # saturated: at least the sensor's range
+                self.overload = f"a reading beyond the sensor's range (status {s.status:#010x})"
         if pose is None or self.overload:
             return
         r = abc_to_matrix(pose[3:6]) @ self._mount

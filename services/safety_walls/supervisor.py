@@ -32,7 +32,7 @@ import msgspec
 import numpy as np
 
 from common.config import SensorMount
-from common.messages import ONE6, ZERO6, MotionCommand, RobotState, Vec6, Wrench, Zone
+from common.messages import ONE6, ZERO6, MotionCommand, RobotState, Vec6, Wrench, Zone, out_of_range
 from core.frames import abc_to_matrix
 from core.horizon import plan_within
 from core.limits import brake3, norm3, ramp3, step_change
@@ -199,7 +199,10 @@ class SafetySupervisor:
                 self.invalid_wrench_run = 0
             else:
                 self.invalid_wrench_run += 1
-                if self.invalid_wrench_run >= self.params.invalid_wrench_latch:
+                if out_of_range(s.status):  # saturated: the force is at least the sensor's range
+                    self.latch(f"a force/torque reading beyond the sensor's range (status {s.status:#010x}, "
+                               f"ft_sequence {s.ft_sequence}): an overload")
+                elif self.invalid_wrench_run >= self.params.invalid_wrench_latch:
                     self.latch(f"{self.invalid_wrench_run} invalid wrench samples in a row")
             live.observe(s)
         if pose is None or not _finite(pose):

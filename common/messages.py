@@ -16,7 +16,7 @@ from typing import Annotated, Any, TypeVar
 
 import msgspec
 
-from core.identify import IdentifyReport
+from core.identify_report import IdentifyReport
 from core.limits import A_MAX_MPS2, ROT_A_MAX_RADPS2
 from core.vectors import ONE6, ZERO6, Intention, Vec3, Vec6, Zone
 

@@ -39,6 +39,7 @@ import msgspec
 import numpy as np
 
 from core.frames import IDENTITY9, Mat9, abc9, exp9, log9, mul9, mul9_t
+from core.identify_report import IdentifyReport, PoseSample
 from core.limits import braking_length
 from core.payload import (
     MAX_CONDITION,
@@ -99,35 +100,6 @@ class Phase(enum.StrEnum):
     STOPPING = "stopping"  # refused mid-way: braking to rest
     DONE = "done"  # identified and back at the start
     REFUSED = "refused"  # at rest, with a reason
-
-
-class PoseSample(msgspec.Struct, frozen=True):
-    """One pose's static sample: mean wrench (sensor frame) at the measured sensor orientation."""
-
-    abc: Vec3  # the robot's A B C at the sample, rad
-    force: Vec3
-    torque: Vec3
-    rotation: tuple[float, ...]  # base <- sensor, nine floats row-major
-    n: int  # wrench samples averaged
-
-
-class IdentifyReport(msgspec.Struct, frozen=True, kw_only=True, tag="identify_report"):
-    """The outcome: the identified payload, or why there is none (nothing is written then)."""
-
-    ok: bool
-    reason: str = ""
-    mass_kg: float | None = None
-    com_m: Vec3 | None = None
-    force_offset_n: Vec3 | None = None
-    torque_offset_nm: Vec3 | None = None
-    condition: float | None = None
-    force_rms_n: float | None = None
-    torque_rms_nm: float | None = None
-    planned_condition: float | None = None
-    tilt_rad: float | None = None
-    poses: int = 0
-    cycles: int = 0
-    samples: tuple[PoseSample, ...] = ()
 
 
 def tilts(tilt: float) -> tuple[Vec3, ...]:

@@ -12,7 +12,7 @@ import yaml
 
 from common.cell import CellSpec, load_cell
 from common.config import ConfigError
-from core.identify import IdentifyReport
+from core.identify_report import IdentifyReport
 from hrc import identify, plan
 from hrc.up import write_configs
 from sim.cell import parse_payload

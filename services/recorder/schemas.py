@@ -34,7 +34,7 @@ from common.messages import (
     SafetyStatus,
     Wrench,
 )
-from core.identify import IdentifyReport
+from core.identify_report import IdentifyReport
 from services.recorder.foxglove_schemas import FOXGLOVE_SCHEMAS
 
 SCHEMA_ENCODING = "jsonschema"

@@ -101,8 +101,11 @@ class RogueController:
         n = 0
         while not self.stop.is_set():
             n += 1
-            self.wrench_pub.put(encode(Wrench(seq=n, stamp_ns=time.time_ns(), force=(20.0, 0.0, 0.0),
-                                              torque=(0.0, 0.0, 0.0), valid=True, recv_ns=time.time_ns())))
+            # a live sensor: its numbers move and its sample counter advances (else: frozen, held)
+            fx = 20.0 + 0.05 * (-1) ** n
+            self.wrench_pub.put(encode(Wrench(seq=n, stamp_ns=time.time_ns(), force=(fx, 0.0, 0.0),
+                                              torque=(0.0, 0.0, 0.0), valid=True, recv_ns=time.time_ns(),
+                                              ft_sequence=n)))
             time.sleep(0.002)
 
     def close(self) -> None:

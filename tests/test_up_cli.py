@@ -125,10 +125,16 @@ def test_a_real_robot_and_sensor_run_reports_robot_gws_figures_and_finds_the_rec
     """The "real" robot and sensor are the stand-ins started apart from hrc up, as third parties."""
     rsi, rdt, http = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM), free_port()
     conf = _sim_configs(tmp_path / "conf")
+    spec = yaml.safe_load((conf / "cell.yaml").read_text())
+    # the sensor stand-in started apart carries no part: its payload is none (a spec that says 40 kg
+    # makes the missing weight a 392 N pull, and the supervisor rightly latches on it)
+    spec["payload"] = {**spec["payload"], "mass": 0.0}
+    (conf / "cell.yaml").write_text(yaml.safe_dump(spec))
     (conf / "sensor_gw.yaml").write_text(yaml.safe_dump({"rdt_port": rdt, "http_port": http}))
     rec_dir = tmp_path / "elsewhere" / "recordings"  # not under the run dir
     (conf / "recorder.yaml").write_text(yaml.safe_dump({"output_dir": str(rec_dir)}))
-    sensor = start("sim.ati", "--rdt-port", str(rdt), "--http-port", str(http), "--rate", "1000")
+    sensor = start("sim.ati", "--rdt-port", str(rdt), "--http-port", str(http), "--rate", "1000",
+                   "--noise", "0.2", "0.002")  # a real sensor's numbers are never still
     out = tmp_path / "run"
     cell = start("hrc", "up", "--rsi-bind", f"127.0.0.1:{rsi}", "--sensor", "127.0.0.1",
                  "--config-dir", str(conf), "--duration", "8", "--out", str(out),
@@ -139,13 +145,15 @@ def test_a_real_robot_and_sensor_run_reports_robot_gws_figures_and_finds_the_rec
         while not (out / "go").exists() and time.monotonic() < deadline and cell.poll() is None:
             time.sleep(0.1)
         assert (out / "go").exists(), "the cell never came up"
-        robot = run("sim.kuka", "--gateway", f"127.0.0.1:{rsi}", "--duration", "3", "--poscorr-mm", "500",
-                    timeout=60)
+        # the robot runs until hrc up ends the run (one that stops sending before the end is a
+        # problem of its own, rsi_stopped, and exit 1): then robot_gw is gone and it times out
+        robot = start("sim.kuka", "--gateway", f"127.0.0.1:{rsi}", "--duration", "60", "--poscorr-mm", "500")
         stdout, stderr = cell.communicate(timeout=120)
     finally:
         for p in (cell, sensor):
             stop(p)
-    why = stdout + stderr + (robot.stdout if robot else "")
+        robot_out = stop(robot)[1] if robot is not None else ""
+    why = stdout + stderr + robot_out
     s = json.loads((out / "s.json").read_text())
     print(s["problems"])
     assert s["cycles_source"] == "robot_gw" and s["cycles"] == s["replied_packets"] > 300, why

@@ -86,5 +86,7 @@ def test_robot_gw_whose_clock_steps_back_still_brakes_on_the_ramp_when_the_super
     after = (t > kill) & (t < kill + 1.0)
     speed = np.linalg.norm(d[after], axis=1)
     assert np.linalg.norm(d[(t > kill - 0.3) & (t < kill)], axis=1).min() > 0.1, why  # in motion
-    assert speed[-1] < 1e-6, why  # at rest within a second of the supervisor's death ...
+    # at rest within a second of the supervisor's death (hrc up restarts it, and the new one may
+    # approve the operator's push again inside that second: rest is reached, not kept) ...
+    assert (speed < 1e-6).any(), why
     assert np.abs(np.diff(speed)).max() < 0.04, why  # ... on the ramp (0.032 mm per cycle per cycle)

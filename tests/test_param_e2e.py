@@ -33,11 +33,12 @@ def test_a_damping_change_during_a_drag_is_accepted_recorded_and_bumpless(tmp_pa
     cmd = " ".join([sys.executable, "-m", "hrc.param", "set", "--run", str(out), "controller",
                     "translation.b_d", "160"])
     rc_file = f"{out}/set.rc"
-    # the drag pushes from 0.5 s to 8 s; --duration keeps the cell up (at rest) for the requests after
-    # it (on a loaded machine each takes seconds to start); the test stops it once they are done
+    # the drag pushes from 0.5 s to 8 s; the set at 2 s: the robot is moving by then, and the
+    # request (a new process) lands before 8 s even on a loaded machine. --duration keeps the cell
+    # up (at rest) for the requests after it; the test stops it once they are done
     up = start("hrc", "up", "--scenario", "drag", "--duration", "150", "--out", str(out), "--summary",
                str(out / "summary.json"), "--quiet", "--no-plot",
-               f"--at=0.3=({cmd} > {out}/set.log 2>&1; echo $? > {rc_file}.tmp; mv {rc_file}.tmp {rc_file})"
+               f"--at=2.0=({cmd} > {out}/set.log 2>&1; echo $? > {rc_file}.tmp; mv {rc_file}.tmp {rc_file})"
                " &")
     try:
         deadline = time.monotonic() + WAIT_S
@@ -70,11 +71,11 @@ def test_a_damping_change_during_a_drag_is_accepted_recorded_and_bumpless(tmp_pa
     ts = spec.cycle.cycle_s
     trace = np.loadtxt(out / "robot-trace.csv", delimiter=",", skiprows=1, ndmin=2)
     t_change = changes[0]["stamp_ns"] / 1e9
-    near = trace[np.abs(trace[:, 0] - t_change) < 0.05]
-    assert len(near) and np.all(np.linalg.norm(near[:, 2:5], axis=1) > 0.0), "not moving at the change"
-    # no commanded step change above a_max (changes into or out of a late cycle are the robot's own)
     late = json.loads((out / "sim-report.json").read_text())["kuka"]["late_ipocs"]
     ipoc = trace[:, 1].astype(np.int64)
+    near = trace[(np.abs(trace[:, 0] - t_change) < 0.05) & ~np.isin(ipoc, late)]  # not the robot's own zeros
+    assert len(near) and np.all(np.linalg.norm(near[:, 2:5], axis=1) > 0.0), "not moving at the change"
+    # no commanded step change above a_max (changes into or out of a late cycle are the robot's own)
     slot = (ipoc - ipoc[0]) // spec.cycle.ipoc_per_cycle
     corr = np.zeros((int(slot[-1]) + 1, 3))
     corr[slot] = trace[:, 2:5]

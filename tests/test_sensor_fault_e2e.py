@@ -36,6 +36,22 @@ def speeds(trace: np.ndarray) -> np.ndarray:
     return np.linalg.norm(trace[:, 2:5], axis=1)
 
 
+def robots_own(run: Path, trace: np.ndarray) -> np.ndarray:
+    """Rows of cycles whose reply the robot got late: it executed its own zero step there (HOLDON=0),
+    not what robot_gw commanded; the stand-in's report names their IPOCs."""
+    late = json.loads((run / "sim-report.json").read_text())["kuka"]["late_ipocs"]
+    return np.isin(trace[:, 1].astype(np.int64), np.asarray(late, dtype=np.int64))
+
+
+def ramp_held(trace: np.ndarray, own: np.ndarray, window: np.ndarray) -> float:
+    """The largest commanded acceleration in ``window`` (m/s^2), changes into or out of the robot's
+    own zero steps left out (what the gateway commanded, not what a late reply made the robot do)."""
+    acc = commanded_accel(trace[window, 2:5], TS)
+    o = own[window]
+    keep = ~(o[1:] | o[:-1])
+    return float(acc[keep].max()) if keep.any() else 0.0
+
+
 def test_a_frozen_sensor_makes_the_robot_brake_and_rest(tmp_path: Path) -> None:
     s = hrc_up(tmp_path, "--sensor-fault", f"stuck@{STUCK_AT}:{STUCK_FOR}")
     why = json.dumps({k: s.get(k) for k in ("problems", "sensor_faults", "counters")}, indent=1)[-6000:]
@@ -44,11 +60,12 @@ def test_a_frozen_sensor_makes_the_robot_brake_and_rest(tmp_path: Path) -> None:
     trace = read_trace(tmp_path / "run" / "robot-trace.csv")
     t, v = trace[:, 0], speeds(trace)
     t0 = fault["at_unix"]
-    assert v[(t > t0 - 0.1) & (t < t0)].min() > 0.1, why  # pushed and moving when it froze
+    own = robots_own(tmp_path / "run", trace)
+    assert v[(t > t0 - 0.1) & (t < t0) & ~own].min() > 0.1, why  # pushed and moving when it froze
     frozen = (t > t0 + REST_WITHIN_S) & (t < t0 + STUCK_FOR)
     assert frozen.sum() > 400 and v[frozen].max() <= MOVING_MM, why  # at rest for the rest of it
     window = (t > t0) & (t < t0 + REST_WITHIN_S)
-    assert commanded_accel(trace[window, 2:5], TS).max() <= A_MAX_MPS2 + ACCEL_TOLERANCE, why  # a ramp
+    assert ramp_held(trace, own, window) <= A_MAX_MPS2 + ACCEL_TOLERANCE, why  # a ramp
     x = trace[:, 8]
     assert x[frozen].max() - x[t <= t0][-1] < 20.0, why  # no run-away along the frozen push (mm)
     sup, ctl = s["counters"]["safety_walls"], s["counters"]["controller"]
@@ -67,9 +84,10 @@ def test_one_sample_overload_latches_and_a_silence_brakes_then_resumes(tmp_path:
     t, v = trace[:, 0], speeds(trace)
     # silence: braked within the 0.3 s, moving again before the spike
     t1 = silent["at_unix"]
-    assert v[(t > t1 - 0.1) & (t < t1)].min() > 0.1, why
+    own = robots_own(tmp_path / "run", trace)
+    assert v[(t > t1 - 0.1) & (t < t1) & ~own].min() > 0.1, why
     assert v[(t > t1 + 0.2) & (t < t1 + 0.3)].max() <= MOVING_MM, why
-    assert v[(t > t1 + 1.0) & (t < spike["at_unix"])].min() > 0.05, why
+    assert v[(t > t1 + 1.0) & (t < spike["at_unix"]) & ~own].min() > 0.05, why
     # the spike: one record, not the newest of its cycle, seen by the supervisor: latched
     sup = s["counters"]["safety_walls"]
     assert sup["latched"] == 1 and sup["samples_checked"] > 1000, why
@@ -77,5 +95,5 @@ def test_one_sample_overload_latches_and_a_silence_brakes_then_resumes(tmp_path:
     after = (t > t2 + REST_WITHIN_S) & (t < t2 + 2.0)
     assert after.sum() > 300 and v[after].max() <= MOVING_MM, why  # still, and it stays still
     window = (t > t2) & (t < t2 + REST_WITHIN_S)
-    assert commanded_accel(trace[window, 2:5], TS).max() <= A_MAX_MPS2 + ACCEL_TOLERANCE, why
+    assert ramp_held(trace, own, window) <= A_MAX_MPS2 + ACCEL_TOLERANCE, why
     assert s["latches"] >= 1, why

@@ -31,6 +31,13 @@ NEEDS_FAKETIME = pytest.mark.skipif(
     reason="needs Debian's faketime (libfaketime) to step one process's clock; .ci/run installs it")
 
 
+def robots_own(run: Path, trace: np.ndarray) -> np.ndarray:
+    """Rows of cycles whose reply the robot got late: a zero step it made itself (HOLDON=0), named in
+    the stand-in's report; neither the gateway's braking nor rest."""
+    late = json.loads((run / "sim-report.json").read_text())["kuka"]["late_ipocs"]
+    return np.isin(trace[:, 1].astype(np.int64), np.asarray(late, dtype=np.int64))
+
+
 @NEEDS_FAKETIME
 def test_supervisor_restarted_after_its_clock_stepped_back_resumes_motion(tmp_path: Path) -> None:
     clock = tmp_path / "safety-host-clock"
@@ -51,11 +58,12 @@ def test_supervisor_restarted_after_its_clock_stepped_back_resumes_motion(tmp_pa
 
     trace = np.loadtxt(run / "robot-trace.csv", delimiter=",", skiprows=1, ndmin=2)
     t = trace[:, 0]
+    own = robots_own(run, trace)
     moving = np.linalg.norm(trace[:, 2:5], axis=1) > 1e-6
     kill = s["drills"][0]["done_unix"]
     before = moving[(t > kill - 0.5) & (t < kill)]
     assert before.mean() > 0.9, why  # it was dragging when the supervisor died
-    at_rest = np.nonzero((t > kill) & ~moving)[0]
+    at_rest = np.nonzero((t > kill) & ~moving & ~own)[0]
     assert len(at_rest), why  # it braked to rest meanwhile
     again = np.nonzero((t > t[at_rest[0]]) & moving)[0]
     assert len(again), f"the robot never moved again after the restart\n{why}"
@@ -82,10 +90,13 @@ def test_robot_gw_whose_clock_steps_back_still_brakes_on_the_ramp_when_the_super
     assert s["rsi_timeouts"] == 0, why  # robot_gw kept answering: no RSITimeout
     trace = np.loadtxt(tmp_path / "run" / "robot-trace.csv", delimiter=",", skiprows=1, ndmin=2)
     t, d = trace[:, 0], trace[:, 2:5]
+    own = robots_own(tmp_path / "run", trace)  # the robot's own zero steps (late replies) left out
     kill = s["drills"][1]["done_unix"]
-    after = (t > kill) & (t < kill + 1.0)
+    after = (t > kill) & (t < kill + 1.0) & ~own
     speed = np.linalg.norm(d[after], axis=1)
-    assert np.linalg.norm(d[(t > kill - 0.3) & (t < kill)], axis=1).min() > 0.1, why  # in motion
+    # dragging when the supervisor died (the median: a hold of robot_gw's, slowed by libfaketime on
+    # every clock call, may dip the speed; what is tested is the braking after the kill)
+    assert np.median(np.linalg.norm(d[(t > kill - 0.3) & (t < kill) & ~own], axis=1)) > 0.1, why
     # at rest within a second of the supervisor's death (hrc up restarts it, and the new one may
     # approve the operator's push again inside that second: rest is reached, not kept) ...
     assert (speed < 1e-6).any(), why

@@ -24,7 +24,6 @@ import argparse
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -34,7 +33,7 @@ from pathlib import Path
 
 from bench import REPO
 from bench.bench_cell import cpu_totals, loadavg, machine
-from common.procs import child_env
+from common.procs import child_env, stop
 
 SERVICES = ("sensor_gw", "controller", "safety_walls", "robot_gw", "recorder")
 GOALS = {"services_hops_max": 7.0, "service_hops_max": 1.8, "standins_hops_max": 4.5}
@@ -157,12 +156,7 @@ def run_cell(args: argparse.Namespace, work: Path) -> dict:
         result["profiles"] = profiles
         return result
     finally:
-        if up.poll() is None:
-            up.send_signal(signal.SIGTERM)
-        try:
-            up.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            up.kill()
+        stop(up, timeout=60)  # SIGTERM, wait, SIGKILL if it will not go
 
 
 def run_relays(args: argparse.Namespace, work: Path) -> dict:
@@ -185,12 +179,7 @@ def run_relays(args: argparse.Namespace, work: Path) -> dict:
             raise RuntimeError("the relay hops did not start")
         return measure(pids, args.duration)
     finally:
-        if chain.poll() is None:
-            chain.send_signal(signal.SIGTERM)
-        try:
-            chain.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            chain.kill()
+        stop(chain, timeout=60)  # SIGTERM, wait, SIGKILL if it will not go
 
 
 def table(res: dict) -> str:

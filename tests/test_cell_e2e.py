@@ -35,6 +35,13 @@ ACCEL_TOLERANCE = 0.05  # m/s^2: the rounding of corrections to 4 decimals of a 
 RAMP_STEP_MM = A_MAX_MPS2 * 0.004**2 * 1000.0  # the cell's a_max * ts^2: 0.032 mm
 
 
+def robots_own(run: Path, trace: np.ndarray) -> np.ndarray:
+    """Rows of cycles whose reply the robot got late: a zero step it made itself (HOLDON=0), named in
+    the stand-in's report; neither the gateway's braking nor rest."""
+    late = json.loads((run / "sim-report.json").read_text())["kuka"]["late_ipocs"]
+    return np.isin(trace[:, 1].astype(np.int64), np.asarray(late, dtype=np.int64))
+
+
 def hrc_up(tmp_path: Path, *args: str) -> dict:
     out = tmp_path / "run"
     res = run("hrc", "up", "--out", str(out), "--summary", str(out / "summary.json"), "--quiet", *args,

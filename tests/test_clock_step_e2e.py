@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.test_cell_e2e import hrc_up
+from tests.test_cell_e2e import hrc_up, robots_own
 
 pytestmark = pytest.mark.slow
 
@@ -29,13 +29,6 @@ STEP_BACK_S = 3600.0
 NEEDS_FAKETIME = pytest.mark.skipif(
     not LIBFAKETIME.exists() or shutil.which("faketime") is None,
     reason="needs Debian's faketime (libfaketime) to step one process's clock; .ci/run installs it")
-
-
-def robots_own(run: Path, trace: np.ndarray) -> np.ndarray:
-    """Rows of cycles whose reply the robot got late: a zero step it made itself (HOLDON=0), named in
-    the stand-in's report; neither the gateway's braking nor rest."""
-    late = json.loads((run / "sim-report.json").read_text())["kuka"]["late_ipocs"]
-    return np.isin(trace[:, 1].astype(np.int64), np.asarray(late, dtype=np.int64))
 
 
 @NEEDS_FAKETIME

@@ -22,7 +22,7 @@ import pytest
 from core.limits import A_MAX_MPS2
 from hrc.motion_metrics import commanded_accel
 from sim.cell import read_trace
-from tests.test_cell_e2e import ACCEL_TOLERANCE, hrc_up
+from tests.test_cell_e2e import ACCEL_TOLERANCE, hrc_up, robots_own
 
 pytestmark = pytest.mark.slow
 
@@ -34,13 +34,6 @@ REST_WITHIN_S = 0.35  # 50 ms to tell a frozen sensor from a live one, then v / 
 
 def speeds(trace: np.ndarray) -> np.ndarray:
     return np.linalg.norm(trace[:, 2:5], axis=1)
-
-
-def robots_own(run: Path, trace: np.ndarray) -> np.ndarray:
-    """Rows of cycles whose reply the robot got late: it executed its own zero step there (HOLDON=0),
-    not what robot_gw commanded; the stand-in's report names their IPOCs."""
-    late = json.loads((run / "sim-report.json").read_text())["kuka"]["late_ipocs"]
-    return np.isin(trace[:, 1].astype(np.int64), np.asarray(late, dtype=np.int64))
 
 
 def ramp_held(trace: np.ndarray, own: np.ndarray, window: np.ndarray) -> float:

@@ -11,11 +11,9 @@ one cycle later than planned (at most ``2 lim`` each). Pure, no I/O.
 
 from __future__ import annotations
 
-import math
-
 from core.frames import exp9, log9, mul9
 from core.limits import braking_length, norm3
-from core.vectors import Vec3, Vec6
+from core.vectors import Vec3, Vec6, all_finite
 from core.walls import WallAxis, WallParams
 
 
@@ -44,7 +42,7 @@ def plan_within(
     ``pos`` is the position before the first step (m), ``rotvec`` the orientation coordinates there
     (core.walls.orientation_coordinates). A coordinate already beyond the wall may only come back.
     """
-    if not all(math.isfinite(v) for v in (*pos, *rotvec, *step)):
+    if not (all_finite(pos) and all_finite(rotvec) and all_finite(step)):
         return False
     t = travel((step[0], step[1], step[2]), hold, lim_t)
     for i in range(3):

@@ -20,6 +20,7 @@ Floats and tuples only; no clock of its own.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Protocol
@@ -111,8 +112,8 @@ class Liveness:
         self._live = 0  # samples in a row that moved and advanced (to leave the frozen state)
 
     def _close(self, a: tuple[float, ...], b: tuple[float, ...]) -> bool:
-        tol = self.tolerance
-        return all(abs(x - y) <= tol for x, y in zip(a, b, strict=True))
+        # |x - y| <= tol for every pair, in C (map); a NaN difference is never close
+        return len(a) == len(b) and all(map(self.tolerance.__ge__, map(abs, map(operator.sub, a, b))))
 
     def observe(self, s: Sample) -> bool:
         """Account one sample; True while the data is frozen. Invalid samples are skipped."""

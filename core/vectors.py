@@ -8,6 +8,8 @@ the laws import nothing above them; common/messages.py builds its messages on th
 from __future__ import annotations
 
 import enum
+import math
+from collections.abc import Iterable
 
 AXES: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
 """Axis names, in the order every six-vector uses."""
@@ -17,6 +19,16 @@ Vec6 = tuple[float, float, float, float, float, float]
 
 ZERO6: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 ONE6: Vec6 = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+
+
+def all_finite(values: Iterable[float]) -> bool:
+    """True if every value is finite, in one C-level sum (the per-cycle checks call it often).
+
+    A NaN or an infinity makes the sum NaN or infinite. A sum of finite values that overflows
+    (values near 1.8e308, no pose, step or force a cell can have) also reads as not finite: the
+    error is always toward refusing. tests/test_vectors.py checks it against the per-value test.
+    """
+    return math.isfinite(sum(values))
 
 
 class Intention(enum.IntEnum):

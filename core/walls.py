@@ -39,7 +39,7 @@ import msgspec
 
 from core.frames import abc9, exp9, log9, mul9, mul9_t
 from core.units import RAD_PER_DEG
-from core.vectors import Vec3, Vec6, Zone
+from core.vectors import Vec3, Vec6, Zone, all_finite
 
 MAX_ORIENTATION_OUTER = math.pi / 2
 """rad: limit on every orientation outer wall, so the whole box keeps |phi| < pi (log is unique)."""
@@ -173,7 +173,7 @@ def wall_steps(
     fx, fy, fz = rotvec_prev
     dx, dy, dz = delta[3], delta[4], delta[5]
     ox, oy, oz = params.orientation
-    if not all(math.isfinite(v) for v in (fx, fy, fz, dx, dy, dz)):
+    if not all_finite((fx, fy, fz, dx, dy, dz)):
         zr = (zone_of(fx, ox), zone_of(fy, oy), zone_of(fz, oz))
         return (px, py, pz, 0.0, 0.0, 0.0), (zx, zy, zz, *zr)
     r_prev = exp9(fx, fy, fz)

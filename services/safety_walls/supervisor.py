@@ -39,6 +39,7 @@ from core.limits import brake3, norm3, ramp3, step_change
 from core.payload import PayloadParams, external_wrench, wrench_of_payload
 from core.sensorcheck import ForceLimits, Liveness, first_over_limit
 from core.units import NS_PER_S
+from core.vectors import all_finite
 from core.walls import WallParams, orientation_coordinates, wall_steps
 from core.walls import zones as wall_zones
 from services.safety_walls.config import SafetyConfig
@@ -63,8 +64,7 @@ def _xyz(values: list[float] | tuple[float, ...], at: int) -> tuple[float, float
     return (values[at], values[at + 1], values[at + 2])
 
 
-def _finite(values: tuple[float, ...]) -> bool:
-    return all(math.isfinite(v) for v in values)
+_finite = all_finite  # every check below reads as "finite"
 
 
 def _scale_to_norm(v: tuple[float, float, float], cap: float) -> tuple[tuple[float, float, float], bool]:

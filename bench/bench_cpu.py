@@ -9,7 +9,9 @@ Two measurements, one after the other on the same machine, each over ``--duratio
    from /proc once the robot has cycled for ``--warmup`` s: each process's CPU (1.0 = one core), split
    by thread name (``python``: the service's own threads; ``rx-*``, ``tx-*``, ``net-*``, ``acc-*``:
    Zenoh's runtimes, where the inline callbacks run); with ``--profile``, py-spy samples each service
-   for the same window (where its Python time goes: the top functions by own samples);
+   for the same window (where its Python time goes: the top functions by own samples); and each
+   service's own account of its subscriptions' callbacks over the run (the health answer's ``cpu_s``:
+   its thread's CPU clock around every call, which sees what py-spy misses on Zenoh's threads);
 2. the relay chain (bench.relay): three trivial processes passing one message each per 4 ms cycle
    over the cell's Zenoh settings. One relay hop's CPU is the unit: the services' CPU is given as
    "hop equivalents", a ratio measured in one run (machines differ, ratios less).
@@ -21,6 +23,7 @@ machine used meanwhile: figures taken on a busy machine say little.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -154,9 +157,15 @@ def run_cell(args: argparse.Namespace, work: Path) -> dict:
         for t in spies:
             t.join(timeout=args.duration + 40)
         result["profiles"] = profiles
-        return result
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            up.wait(timeout=120)  # its own end: the summary with the services' last health answers
     finally:
         stop(up, timeout=60)  # SIGTERM, wait, SIGKILL if it will not go
+    try:  # the services' own account of their callbacks, RSI_ON to the end (hrc.summary.cpu_figures)
+        result["callbacks"] = json.loads((work / "summary.json").read_text()).get("cpu", {})
+    except (OSError, ValueError):
+        result["callbacks"] = {}
+    return result
 
 
 def run_relays(args: argparse.Namespace, work: Path) -> dict:
@@ -194,6 +203,18 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def callback_table(cpu: dict[str, dict], hop: float) -> str:
+    """The services' callbacks, from their own CPU clocks: what Python runs on Zenoh's threads."""
+    lines = ["| service | callback | calls/s | us per call | cores | relay hops |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for svc, fig in cpu.items():
+        for name, c in fig["callbacks"].items():
+            if c["calls"]:
+                lines.append(f"| {svc} | {name} | {c['calls'] / fig['span_s']:.0f} | {c['us_per_call']} | "
+                             f"{c['cores']:.4f} | {c['cores'] / hop:.2f} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.bench_cpu", description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=20.0, help="measured seconds, each part")
@@ -225,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{res['max_service_hops']} (<= 1.8), stand-ins {res['standins_hops']} (<= 4.5); load "
           f"{res['uptime_before']} -> {res['uptime_after']}; others used {res['cell']['others_cores']} "
           f"cores meanwhile; JSON in {work}")
+    print(callback_table(res["cell"]["callbacks"], hop))
     for role, prof in res["cell"].get("profiles", {}).items():
         print(f"  {role}: " + "; ".join(f"{name} {100 * share:.0f} %" for name, share in prof))
     return 0

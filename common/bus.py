@@ -28,6 +28,7 @@ import zenoh.ext
 from common.messages import DEFAULT_CELL, Health, Keys, encode
 
 T = TypeVar("T")
+S = TypeVar("S")
 
 
 def add_common_args(parser: argparse.ArgumentParser, *, default_cell: str = DEFAULT_CELL) -> None:
@@ -307,6 +308,34 @@ class LatencyWindow:
                 "n": float(k)}
 
 
+class CallbackCpu:
+    """CPU time a callback spends, by its thread's CPU clock around each call (two clock reads,
+    about 2 us). py-spy does not see the callbacks Zenoh's threads run; this does, in place."""
+
+    __slots__ = ("calls", "lock", "ns")
+
+    def __init__(self) -> None:
+        self.ns = 0
+        self.calls = 0
+        self.lock = threading.Lock()  # two Zenoh threads may run one subscription's callbacks
+
+    def wrap(self, callback: Callable[[S], None]) -> Callable[[S], None]:
+        """``callback`` with its CPU time added here (an exception still goes to the caller)."""
+        clock = time.thread_time_ns
+
+        def timed(arg: S) -> None:
+            t0 = clock()
+            try:
+                callback(arg)
+            finally:
+                dt = clock() - t0
+                with self.lock:
+                    self.ns += dt
+                    self.calls += 1
+
+        return timed
+
+
 class HealthState:
     """Counters, rates, latencies and last error of one service, answered on its health queryable.
 
@@ -329,6 +358,7 @@ class HealthState:
         self.extra: Callable[[HealthState], None] | None = None  # refreshes fields on demand
         self.windows: dict[str, LatencyWindow] = {}
         self.summarise_on_query = True
+        self.cpu: dict[str, CallbackCpu] = {}  # per callback name (Service.subscriber)
 
     def window(self, name: str, keep: int) -> LatencyWindow:
         """The latency window ``name`` (created on first use), reported as ``latency_ms[name]``."""
@@ -342,6 +372,13 @@ class HealthState:
         for name, w in list(self.windows.items()):
             if w.n:
                 self.latency_ms[name] = w.summary()
+
+    def timed(self, name: str, callback: Callable[[S], None]) -> Callable[[S], None]:
+        """``callback`` with its CPU time reported as ``cpu_s[name]`` (and ``calls[name]``)."""
+        acct = self.cpu.get(name)
+        if acct is None:
+            acct = self.cpu[name] = CallbackCpu()
+        return acct.wrap(callback)
 
     def zero(self, *names: str) -> None:
         """Declare counters at 0, so that every answer carries them (0 is counted, not missing)."""
@@ -375,6 +412,8 @@ class HealthState:
             latency_ms={k: dict(v) for k, v in self.latency_ms.items()},
             last_error=self.last_error,
             scheduling=self.scheduling,
+            cpu_s={"process": time.process_time(), **{k: a.ns / 1e9 for k, a in self.cpu.items()}},
+            calls={k: a.calls for k, a in self.cpu.items()},
         )
 
 

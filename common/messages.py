@@ -161,6 +161,10 @@ class Health(msgspec.Struct, frozen=True, tag="health", kw_only=True):
     # What the OS granted the service's cycle thread (its main thread before the cycle starts):
     # "SCHED_FIFO 40", or "SCHED_OTHER nice 0 (SCHED_FIFO 40 asked: not permitted)" (common.runner)
     scheduling: str = ""
+    # CPU seconds since start: "process" (every thread), and each subscription's callback by its
+    # name (its thread's CPU clock around every call; common.bus.CallbackCpu), with its calls
+    cpu_s: dict[str, float] = {}
+    calls: dict[str, int] = {}
 
 
 class Reply(msgspec.Struct, frozen=True, tag="reply", kw_only=True):

@@ -222,7 +222,9 @@ class Service:
 
     def subscriber(self, key: str, callback: Callable[[zenoh.Sample], None], *,
                    inline: bool = True) -> zenoh.Subscriber:
-        """A subscriber; ``inline`` runs the callback on Zenoh's own thread (common.bus.inline)."""
+        """A subscriber; ``inline`` runs the callback on Zenoh's own thread (common.bus.inline).
+        Its CPU time is in the health answer's ``cpu_s`` under the callback's name."""
+        callback = self.health.timed(callback_name(callback), callback)
         handler = bus.inline(callback) if inline else callback
         return self.declare(self.session.declare_subscriber(key, handler))
 
@@ -280,6 +282,11 @@ class Service:
 
 _POLICY_NAMES = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR",
                  os.SCHED_BATCH: "SCHED_BATCH", os.SCHED_IDLE: "SCHED_IDLE"}
+
+
+def callback_name(callback: Callable[..., object]) -> str:
+    """A callback's name for the health answer: ``Class.method`` (the shells' bound methods)."""
+    return str(getattr(callback, "__qualname__", None) or type(callback).__name__)
 
 
 def scheduling_now(asked: int | None = None) -> str:

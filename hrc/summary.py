@@ -350,6 +350,31 @@ def observer_notes(facts: RunFacts) -> list[str]:
     return notes
 
 
+def cpu_figures(health: dict[str, Health], baseline: dict[str, Health],
+                restarts: dict[str, int]) -> dict[str, dict]:
+    """Per service, between its health answers at RSI_ON and at the end: the process's CPU in cores,
+    and each subscription's callback (its thread's CPU clock around every call: the part of the
+    cycle Python runs on Zenoh's threads), from what the service measured itself."""
+    out = {}
+    for name, h in sorted(health.items()):
+        b = baseline.get(name)
+        if (b is None or restarts.get(name) or "process" not in h.cpu_s or "process" not in b.cpu_s
+                or h.uptime_s <= b.uptime_s):
+            continue  # not measured: no answer at RSI_ON, a restart since, or a sender without the field
+        span = h.uptime_s - b.uptime_s
+        callbacks = {}
+        for k, v in sorted(h.cpu_s.items()):
+            if k == "process":
+                continue
+            calls = h.calls.get(k, 0) - b.calls.get(k, 0)
+            cpu = v - b.cpu_s.get(k, 0.0)
+            callbacks[k] = {"cores": round(cpu / span, 4), "calls": calls,
+                            "us_per_call": round(1e6 * cpu / calls, 1) if calls > 0 else None}
+        out[name] = {"cores": round((h.cpu_s["process"] - b.cpu_s["process"]) / span, 4),
+                     "span_s": round(span, 2), "callbacks": callbacks}
+    return out
+
+
 def build_summary(facts: RunFacts, latches: int = 0) -> dict:
     """The run's figures and problems, as plain data (the --summary JSON)."""
     fig = figures(facts)
@@ -360,6 +385,7 @@ def build_summary(facts: RunFacts, latches: int = 0) -> dict:
     return {
         **fig,
         "counters": {name: dict(h.counters) for name, h in sorted(facts.health.items())},
+        "cpu": cpu_figures(facts.health, facts.baseline, facts.restarts),
         "restarts": dict(facts.restarts),
         "events": list(facts.events),
         "refused": dict(facts.refusals),

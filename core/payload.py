@@ -28,6 +28,7 @@ from typing import Annotated
 import msgspec
 import numpy as np
 
+from core.frames import Mat9
 from core.vectors import Vec3
 
 STANDARD_GRAVITY = 9.80665
@@ -42,7 +43,8 @@ MAX_CONDITION = 30.0
 ROTATION_TOL = 1e-6
 """How far R^T R may be from the identity (max abs element) for R to count as a rotation."""
 
-Matrix3 = np.ndarray | Sequence[Sequence[float]]
+Matrix3 = np.ndarray | Sequence[Sequence[float]] | Mat9
+"""A 3x3 rotation: numpy, nested rows, or nine floats row-major (core.frames' kernels, no allocation)."""
 
 
 def _finite3(name: str, v: Sequence[float]) -> None:
@@ -81,8 +83,11 @@ class IdentifiedPayload(msgspec.Struct, frozen=True, forbid_unknown_fields=True)
 
 
 def _rows(r: Matrix3) -> tuple[float, ...]:
-    """Nine floats, row-major, of a 3x3 matrix (numpy or nested sequence)."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r.tolist() if isinstance(r, np.ndarray) else r
+    """Nine floats, row-major, of a 3x3 matrix (nine floats already, numpy or nested sequence)."""
+    if len(r) == 9:  # a Mat9: the per-cycle callers pass one
+        return tuple(r)  # nine floats, by the length just checked
+    rows = r.tolist() if isinstance(r, np.ndarray) else r
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows  # type: ignore[misc]  # 3 rows of 3 here
     return (r00, r01, r02, r10, r11, r12, r20, r21, r22)
 
 

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.config import ConfigError, from_mapping
-from core.frames import abc_to_matrix, rotvec_to_matrix
+from core.frames import abc9, abc_to_matrix, mul9, rotvec_to_matrix
 from core.payload import (
     STANDARD_GRAVITY,
     PayloadParams,
@@ -213,3 +213,16 @@ def test_config_requires_mass_and_com() -> None:
         from_mapping({"mass": -1.0, "com": [0.9, 0.0, 0.0]}, PayloadParams, "payload.yaml")
     p = from_mapping({"mass": 40.0, "com": [0.9, 0.0, 0.0]}, PayloadParams)
     assert p.gravity == (0.0, 0.0, -G)
+
+
+@given(angles, st.floats(-1.5, 1.5), angles, angles, st.floats(-1.5, 1.5), angles, vec, vec)
+def test_nine_floats_are_the_same_rotation_as_numpy(a: float, b: float, c: float, ma: float, mb: float,
+                                                    mc: float, f: tuple, t: tuple) -> None:
+    """The per-cycle callers pass mul9(abc9(pose), abc9(mount)) where abc_to_matrix(pose) @ mount was."""
+    r_np = abc_to_matrix((a, b, c)) @ abc_to_matrix((ma, mb, mc))
+    r9 = mul9(abc9(a, b, c), abc9(ma, mb, mc))
+    for got, want in zip(wrench_of_payload(r9, AIRFOIL), wrench_of_payload(r_np, AIRFOIL), strict=True):
+        assert got == pytest.approx(want, abs=1e-9)
+    human9, human_np = external_wrench(f, t, r9, AIRFOIL), external_wrench(f, t, r_np, AIRFOIL)
+    for got, want in zip(human9, human_np, strict=True):
+        assert got == pytest.approx(want, abs=1e-9)

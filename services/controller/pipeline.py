@@ -24,7 +24,7 @@ from collections import deque
 
 from common.messages import ParamChange, RobotState, Vec6, Wrench, out_of_range
 from core.admittance import AdmittanceModel, StepOut, make_model
-from core.frames import abc_to_matrix
+from core.frames import abc9, mul9
 from core.params import ModelParams
 from core.payload import PayloadParams, external_wrench, wrench_of_payload
 from core.sensorcheck import ForceLimits, Liveness, first_over_limit
@@ -48,7 +48,7 @@ class ControllerCore:
             raise ValueError("the controller needs the cell spec's payload")
         self.payload: PayloadParams = config.cell.payload
         self.model: AdmittanceModel = make_model(config.model)
-        self._mount = abc_to_matrix(config.cell.mount.abc)
+        self._mount = abc9(*config.cell.mount.abc)
         self._mask = tuple(1.0 if on else 0.0 for on in config.axes_enabled)
         self.no_force_cycles = 0
         self.followed = 0  # axis-cycles where the model was set to what the robot executed
@@ -95,7 +95,7 @@ class ControllerCore:
                 self.overload = f"a reading beyond the sensor's range (status {s.status:#010x})"
         if pose is None or self.overload:
             return
-        r = abc_to_matrix(pose[3:6]) @ self._mount
+        r = mul9(abc9(pose[3], pose[4], pose[5]), self._mount)
         load_f, load_t = wrench_of_payload(r, self.payload)
         self.overload = first_over_limit(samples, load_f, load_t, self.limits)
 
@@ -147,7 +147,7 @@ class ControllerCore:
         if self.liveness.frozen:  # the link lives, the data does not
             self.frozen_cycles += 1
             return None
-        r_base_sensor = abc_to_matrix(state.pose[3:6]) @ self._mount
+        r_base_sensor = mul9(abc9(state.pose[3], state.pose[4], state.pose[5]), self._mount)
         f, t = external_wrench(wrench.force, wrench.torque, r_base_sensor, self.payload)
         out = (float(f[0]), float(f[1]), float(f[2]), float(t[0]), float(t[1]), float(t[2]))
         if not all(math.isfinite(v) for v in out):

@@ -29,11 +29,10 @@ import math
 from dataclasses import dataclass, field
 
 import msgspec
-import numpy as np
 
 from common.config import SensorMount
 from common.messages import ONE6, ZERO6, MotionCommand, RobotState, Vec6, Wrench, Zone, out_of_range
-from core.frames import abc_to_matrix
+from core.frames import Mat9, abc9, mul9
 from core.horizon import plan_within
 from core.limits import brake3, norm3, ramp3, step_change
 from core.payload import PayloadParams, external_wrench, wrench_of_payload
@@ -145,7 +144,7 @@ class SafetySupervisor:
     zones: tuple[Zone, ...] = (Zone.INSIDE,) * 6
     ref: list[float] | None = None  # wall reference: 3 positions (m) + 3 orientation coords (rad)
     samples_checked: int = 0  # force samples judged against the limits (every record, not the newest)
-    _mount: np.ndarray = field(init=False, repr=False)
+    _mount: Mat9 = field(init=False, repr=False)
     liveness: Liveness = field(init=False, repr=False)
     limits: ForceLimits = field(init=False, repr=False)
 
@@ -153,7 +152,7 @@ class SafetySupervisor:
         c = self.params
         self.latched = c.start_latched
         self.latch_reason = "started latched" if self.latched else ""
-        self._mount = abc_to_matrix(c.mount.abc)
+        self._mount = abc9(*c.mount.abc)
         self.liveness = Liveness(c.frozen_after_s, c.frozen_tolerance)
         self.limits = ForceLimits(force=c.force_limit, torque=c.torque_limit, raw_force=c.raw_force_limit)
 
@@ -208,7 +207,8 @@ class SafetySupervisor:
         if pose is None or not _finite(pose):
             return
         self.samples_checked += len(samples)
-        load_f, load_t = wrench_of_payload(abc_to_matrix(pose[3:6]) @ self._mount, self.params.payload)
+        r_base_sensor = mul9(abc9(pose[3], pose[4], pose[5]), self._mount)
+        load_f, load_t = wrench_of_payload(r_base_sensor, self.params.payload)
         why = first_over_limit(samples, load_f, load_t, self.limits)
         if why:
             self.latch(why)
@@ -221,7 +221,7 @@ class SafetySupervisor:
         if raw > self.params.raw_force_limit:
             self.latch(f"raw force {raw:.0f} N over {self.params.raw_force_limit:.0f} N")
             return "raw force over limit"
-        r_base_sensor = abc_to_matrix(pose[3:6]) @ self._mount
+        r_base_sensor = mul9(abc9(pose[3], pose[4], pose[5]), self._mount)
         f_ext, t_ext = external_wrench(wrench.force, wrench.torque, r_base_sensor, self.params.payload)
         fn = math.sqrt(sum(f * f for f in f_ext))
         tn = math.sqrt(sum(t * t for t in t_ext))

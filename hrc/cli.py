@@ -1,7 +1,7 @@
 """The umbrella command ``hrc``: one sub-command per module under hrc/ (experiment, plot, ...).
 
 Each sub-command module exposes ``register(subparsers)`` that adds its parser and sets
-``func(args) -> int``; modules not yet present are simply not offered.
+``func(args) -> int``.
 """
 
 from __future__ import annotations
@@ -9,14 +9,18 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.metadata
-import importlib.util
 import sys
 
 from hrc.argcheck import OneLineParser
 
-SUBCOMMANDS: tuple[str, ...] = ("up", "experiment", "monitor", "plot", "health", "foxglove_live", "topic",
-                                "info", "replay", "kuka_files", "check", "param")
-"""Modules under hrc/ that register a sub-command (the command's name is the module's choice)."""
+COMMANDS: dict[str, str] = {
+    "up": "hrc.up", "experiment": "hrc.experiment", "monitor": "hrc.monitor", "plot": "hrc.plot",
+    "health": "hrc.health", "foxglove": "hrc.foxglove_live", "topic": "hrc.topic", "info": "hrc.info",
+    "replay": "hrc.replay", "kuka-files": "hrc.kuka_files", "check": "hrc.check", "param": "hrc.param",
+}
+"""Each sub-command and the module that registers it. ``hrc COMMAND ...`` imports that module alone
+(the others bring matplotlib, the stand-ins and more: seconds on a loaded machine, before a tool
+that must answer within 5 s has even started); ``hrc``, ``hrc --help`` and a wrong name build all."""
 DISTRIBUTION = "hrc-admittance"
 
 
@@ -28,23 +32,25 @@ def version() -> str:
         return "unknown (not installed)"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``hrc`` parser with every available sub-command registered."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``hrc`` parser with every sub-command registered, or only ``only``'s (a COMMANDS name)."""
     parser = OneLineParser(
         prog="hrc", description="Adaptive admittance hand-guiding cell (Shen et al. 2022)."
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in SUBCOMMANDS:
-        module = f"hrc.{name}"
-        if importlib.util.find_spec(module) is not None:
+    for name, module in COMMANDS.items():
+        if only is None or name == only:
             importlib.import_module(module).register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hrc`` console script."""
-    args = build_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else argv
+    first = next((w for w in words if not w.startswith("-")), None)
+    lone = first if first in COMMANDS and words and words[0] == first else None
+    args = build_parser(lone).parse_args(argv)
     return int(args.func(args) or 0)
 
 

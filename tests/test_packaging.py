@@ -3,6 +3,7 @@ development-certificate script) and writes its runs under the current directory,
 
 from __future__ import annotations
 
+import argparse
 import os
 import shutil
 import subprocess
@@ -14,7 +15,7 @@ import pytest
 
 from common import procs
 from hrc import up, zenohcfg
-from hrc.cli import build_parser
+from hrc.cli import COMMANDS, build_parser
 from tests.conftest import REPO
 
 WHEEL_TIMEOUT_S = 600.0  # a loaded 2-core machine builds the wheel in well under this
@@ -79,3 +80,26 @@ def test_a_wheel_holds_the_cert_script_and_finds_it_installed(tmp_path: Path) ->
     assert Path(hrc_file).is_relative_to(tmp_path / "site")
     script, found = script_line.rsplit(" ", 1)
     assert found == "True" and Path(script).is_relative_to(tmp_path / "site")
+
+
+def test_each_command_is_registered_by_the_module_that_the_cli_imports_for_it() -> None:
+    """``hrc COMMAND`` imports COMMANDS[COMMAND] alone: that module must register that command,
+    and the lone parser must know no other (or a tool would start without its parser)."""
+    full = build_parser()
+    every = next(a for a in full._actions if isinstance(a, argparse._SubParsersAction)).choices
+    assert set(every) == set(COMMANDS)
+    for name in COMMANDS:
+        lone = build_parser(name)
+        choices = next(a for a in lone._actions if isinstance(a, argparse._SubParsersAction)).choices
+        assert set(choices) == {name}, name
+
+
+def test_a_tool_starts_without_importing_the_rest_of_hrc() -> None:
+    """``hrc monitor`` must not pay for matplotlib or the stand-ins before it answers."""
+    code = ("import sys; from hrc import cli; "
+            "sys.argv = ['hrc', 'monitor', '--help']\n"
+            "try: cli.main()\nexcept SystemExit: pass\n"
+            "heavy = ('matplotlib', 'sim.cell', 'hrc.up', 'hrc.experiment')\n"
+            "print(sorted(m for m in heavy if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr

@@ -425,9 +425,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     for i in reversed(range(len(rs))):
         table.add_row(f"{rs[i]:.3g}", *["x" if shaky[i][j] else "." for j in range(len(bs))])
     console.print(table)
-    line = ", ".join(
-        f"{b:g}: {'above sweep' if r is None else f'{r:.3g}'}" for b, r in zip(bs, cal["line"], strict=True)
-    )
+    line = "; ".join(f"b {b:g} N s/m: {calibrate.line_words(r, max(rs))}"
+                     for b, r in zip(bs, cal["line"], strict=True))
     console.print(f"calibration line m/b(b): {line}")
     op = band["operating_point"]
     if band["ok"]:

@@ -99,6 +99,7 @@ def test_calibrate_tiny_sweep(tmp_path: Path) -> None:
     assert shaky[0][0]  # low b, low m/b trembles
     assert not shaky[0][1] and not shaky[1][1]  # high b does not
     assert res["line"][1] == 0.0
+    assert "b 300 N s/m: stable at every m/b swept" in " ".join(out.split())  # not "above sweep"
     assert (tmp_path / "figure.png").stat().st_size > 10_000
 
 

@@ -115,6 +115,15 @@ def calibration_line(
     return line
 
 
+def line_words(r: float | None, top_ratio: float) -> str:
+    """One column of the calibration line in words: its m/b, or what the sweep found instead."""
+    if r is None:
+        return f"trembles at every m/b swept (line above {top_ratio:.3g} s)"
+    if r == 0.0:
+        return "stable at every m/b swept"
+    return f"{r:.3g} s"
+
+
 def line_at(b: float, bs: Sequence[float], line: Sequence[float | None]) -> float:
     """The calibration line's m/b at damping ``b``, linear in log b between columns, held beyond
     the ends; an all-trembling column counts as infinite."""

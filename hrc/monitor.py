@@ -60,6 +60,9 @@ HEALTH_TIMEOUT_S = 3.0  # --once: how long the health query waits for all five (
 EXIT_OK, EXIT_UNHEALTHY, EXIT_UNREACHABLE, EXIT_NO_CELL = 0, 1, 2, 3
 E2E_SOURCE = "message stamps: ApprovedCommand.stamp_ns (safety_walls) - wrench_recv_ns (sensor_gw)"
 ARRIVAL_SOURCE = "arrival at this monitor - wrench_recv_ns (includes the network to the monitor)"
+OLD_STAMP_MS = 10_000.0
+"""A sample stamped longer than this before it reached the monitor is no age of a live cell: a replay
+keeps its recording's stamps, a history sample was kept, or this host's clock is off. Counted apart."""
 
 
 class CellView:
@@ -75,6 +78,7 @@ class CellView:
         self.health: dict[str, Health] = {}
         self.e2e_ms: deque[float] = deque(maxlen=5000)  # from the messages' own stamps
         self.arrival_ms: deque[float] = deque(maxlen=5000)  # age of the sample at this monitor
+        self.old_stamps = 0  # approvals stamped over OLD_STAMP_MS away from their arrival here
         self.messages = 0
         self.malformed = 0
         self.robot_states = 0
@@ -114,7 +118,11 @@ class CellView:
                 self.status = msg
             elif isinstance(msg, ApprovedCommand) and msg.wrench_recv_ns:
                 self.e2e_ms.append((msg.stamp_ns - msg.wrench_recv_ns) / NS_PER_MS)
-                self.arrival_ms.append((time.time_ns() - msg.wrench_recv_ns) / NS_PER_MS)
+                age_ms = (time.time_ns() - msg.wrench_recv_ns) / NS_PER_MS
+                if abs(age_ms) <= OLD_STAMP_MS:
+                    self.arrival_ms.append(age_ms)
+                else:
+                    self.old_stamps += 1
             self.messages += 1
 
     def on_alive(self, sample: zenoh.Sample) -> None:
@@ -149,6 +157,7 @@ class CellView:
                 "e2e_latency_source": E2E_SOURCE,
                 "arrival_age_ms": percentiles(list(self.arrival_ms)),
                 "arrival_age_source": ARRIVAL_SOURCE,
+                "arrival_age_left_out": self.old_stamps,
                 "messages": self.messages,
                 "intention": (
                     {a: Intention(i).name.lower() for a, i in zip(AXES, cmd.intention, strict=False)}
@@ -220,6 +229,10 @@ def render(snap: dict) -> object:
            f"p99 {e2e['p99']:.2f} ms" if e2e.get("n") else "force-sample to approval: not measured")
     seen = (f"age at this monitor (adds the network): p50 {age['p50']:.2f} ms, p99 {age['p99']:.2f} ms"
             if age.get("n") else "")
+    if snap.get("arrival_age_left_out"):
+        seen += (f"{'; ' if seen else 'age at this monitor: '}{snap['arrival_age_left_out']} approvals "
+                 f"stamped over {OLD_STAMP_MS / 1000:.0f} s from their arrival left out (a replay keeps its "
+                 "recording's stamps; else this host's clock is off)")
     return Group(svc, rates, axes, line, lat, seen, verdict(snap)[1])
 
 

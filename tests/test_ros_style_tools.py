@@ -41,11 +41,12 @@ CYCLE_NS = 4_000_000
 TIMEOUT_S = 240  # per command: a 2-core machine shared with others can take a minute to import
 
 
-def make_recording(out: Path, seconds: float = 2.0) -> Path:
-    """A recording of a cell named 'recorded': every service alive, 250 Hz states, commands and
-    approvals, 50 Hz status, 1 Hz health, a log line."""
+def make_recording(out: Path, seconds: float = 2.0, age_s: float = 0.0) -> Path:
+    """A recording of a cell named 'recorded', made ``age_s`` ago: every service alive, 250 Hz
+    states, commands and approvals (each 2 ms after its force sample), 50 Hz status, 1 Hz health, a
+    log line."""
     w = RecordingWriter(RecorderConfig(output_dir=str(out), chunk_bytes=16384), SRC.cell)  # many chunks
-    t0 = time.time_ns()
+    t0 = time.time_ns() - int(age_s * 1e9)
     for s in SERVICES:
         w.write_liveliness(SRC.alive(s), True, t0)
     w.write(SRC.log("controller"), json.dumps({"t": t0 / 1e9, "service": "controller", "level": "info",
@@ -61,7 +62,7 @@ def make_recording(out: Path, seconds: float = 2.0) -> Path:
                                                   intention=(Intention.ACCELERATION,) * 6)), ns)
         step = (1e-4,) + (0.0,) * 5
         w.write(SRC.approved, encode(ApprovedCommand(seq=i, stamp_ns=ns, ipoc=4 * i, delta=step,
-                                                     command_seq=i)), ns)
+                                                     command_seq=i, wrench_recv_ns=ns - 2_000_000)), ns)
         if i % 5 == 0:
             w.write(SRC.safety_status, encode(SafetyStatus(seq=i // 5, stamp_ns=ns, ok=True, latched=False,
                                                            zones=(Zone.INSIDE,) * 6)), ns)
@@ -110,7 +111,7 @@ def stop(p: subprocess.Popen, lines: list[str]) -> tuple[int, str]:
 
 
 def test_replay_into_a_monitor(tmp_path: Path) -> None:
-    rec = make_recording(tmp_path / "rec")
+    rec = make_recording(tmp_path / "rec", age_s=3600.0)  # an hour old: its stamps are no live age
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     replay, lines = start_replay(str(rec), "--cell", "played", "--listen", endpoint, "--loop", "--wait", "0")
     try:
@@ -136,6 +137,10 @@ def test_replay_into_a_monitor(tmp_path: Path) -> None:
     assert snap["rates_hz"]["safety/status"] > 10
     assert set(snap["health"]) == set(SERVICES)  # the replay answers health with the recorded Health
     assert snap["safety"]["ok"] is True and snap["intention"]["x"] == "acceleration"
+    # the stamps' own latency is the recording's; the age at the monitor would be the recording's
+    # age (an hour), which no live cell has: left out and counted, not shown as a latency
+    assert snap["e2e_latency_ms"]["p50"] == pytest.approx(2.0, abs=1e-6), snap["e2e_latency_ms"]
+    assert snap["arrival_age_ms"]["n"] == 0 and snap["arrival_age_left_out"] > 50, snap
 
     lines = echo.stdout.splitlines()
     assert echo.returncode == 0 and len(lines) == 3, echo.stderr

@@ -49,7 +49,7 @@ from common.messages import (
     Zone,
     decode_any,
 )
-from core.units import MS_PER_S, NS_PER_MS, NS_PER_S
+from core.units import DEG_PER_RAD, MM_PER_M, MS_PER_S, NS_PER_MS, NS_PER_S
 from core.vectors import AXES
 from hrc import argcheck, findcell
 from hrc.topic import cell_arg
@@ -209,13 +209,13 @@ def render(snap: dict) -> object:
     rates.add_column("rate", justify="right")
     for k, v in snap["rates_hz"].items():
         rates.add_row(k, f"{v:.1f}")
-    axes = Table(title="axes")
-    for col in ("axis", "intention", "velocity", "zone"):
+    axes = Table(title="axes (the controller's newest command)")
+    for col in ("axis", "intention", "velocity (mm/s, deg/s)", "zone"):
         axes.add_column(col)
     zones = (snap["safety"] or {}).get("zones", {})
-    for a in AXES:
-        v = snap["velocity"].get(a, 0.0)
-        axes.add_row(a, snap["intention"].get(a, "-"), f"{v:+.4f}", zones.get(a, "-"))
+    for i, a in enumerate(AXES):
+        v = snap["velocity"].get(a, 0.0) * (MM_PER_M if i < 3 else DEG_PER_RAD)  # the JSON keeps m/s, rad/s
+        axes.add_row(a, snap["intention"].get(a, "-"), f"{v:+.1f}", zones.get(a, "-"))
     safety = snap["safety"]
     if safety is None:
         line = "[red]no safety heartbeat[/red]"

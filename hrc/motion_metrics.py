@@ -15,6 +15,7 @@ scenario's phase list), so ``hrc up``'s summary and the benchmarks say the same 
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -93,8 +94,10 @@ def read_trace(path: Path) -> np.ndarray | None:
     if not path.exists():
         return None
     try:
-        return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except (OSError, ValueError):
+        with warnings.catch_warnings():  # a header and no row (the robot never cycled) is no trace,
+            warnings.simplefilter("error", UserWarning)  # not a numpy warning on hrc up's stderr
+            return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError, UserWarning):
         return None
 
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
+from pathlib import Path
+
 import numpy as np
 
-from hrc.motion_metrics import motion_figures
+from hrc.motion_metrics import motion_figures, read_trace
 
 TS = 0.004
 
@@ -54,3 +57,12 @@ def test_braking_after_a_fault_ignores_a_late_replys_zero_step() -> None:
     b = braking_after(tr, float(tr[50, 0]), TS, 2.0)  # the fault at row 50, whose zero is a late reply
     assert b["braking_began_cycles"] == 4 and b["at_rest_cycles"] == 16
     assert b["at_rest_budget_cycles"] == 16  # 0.1 m/s / 2 m/s^2 / 4 ms = 12.5 -> 13, + 3
+
+
+def test_a_trace_with_a_header_and_no_row_is_no_trace_and_no_warning(tmp_path: Path) -> None:
+    """The robot never cycled (a failed start): no trace, said by the summary, not by a numpy warning."""
+    path = tmp_path / "robot-trace.csv"
+    path.write_text("t,ipoc,x,y,z,a,b,c\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_trace(path) is None

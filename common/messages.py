@@ -171,14 +171,16 @@ class Reply(msgspec.Struct, frozen=True, tag="reply", kw_only=True):
 
 
 class ParamChange(msgspec.Struct, frozen=True, tag="param_change", kw_only=True):
-    """One live change of a law parameter the controller accepted (hrc param set), on param_change."""
+    """One live parameter change a service accepted (hrc param set): the controller's law parameters
+    on param_change, the supervisor's limits and walls (at rest only) on safety_param_change."""
 
-    name: str  # e.g. translation.b_d (services/controller/params.py)
+    name: str  # e.g. translation.b_d (services/controller/params.py), walls.x.hi (safety_walls/params.py)
     old: float
     new: float
     stamp_ns: int  # time.time_ns() when it was accepted; the model blends to it over blend_s
-    blend_s: float
+    blend_s: float  # 0: at once (the supervisor's, made at rest)
     by: str = ""  # the identity the request named
+    service: str = "controller"  # who accepted it (records made before this field: the controller's)
 
 
 def new_epoch() -> int:
@@ -212,9 +214,13 @@ class Keys:
         self.param_get = f"{self.prefix}/controller/param/get"  # the law parameters (JSON), anyone
         self.param_set = f"{self.prefix}/controller/param/set"  # a live change (JSON), the operator only
         self.param_change = f"{self.prefix}/controller/param/change"  # every accepted change (JSON)
+        self.param_change_all = f"{self.prefix}/*/param/change"  # the controller's and the supervisor's
         self.approved = f"{self.prefix}/safety/approved"
         self.safety_status = f"{self.prefix}/safety/status"
         self.safety_reset = f"{self.prefix}/safety/reset"
+        self.safety_param_get = f"{self.prefix}/safety/param/get"  # limits and walls (JSON), anyone
+        self.safety_param_set = f"{self.prefix}/safety/param/set"  # a change at rest, the operator only
+        self.safety_param_change = f"{self.prefix}/safety/param/change"  # every accepted change
         self.alive_all = f"{self.prefix}/alive/*"
         self.health_all = f"{self.prefix}/health/*"
 

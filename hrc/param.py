@@ -1,14 +1,25 @@
-"""``hrc param list|get|set [--run DIR] SERVICE [NAME [VALUE]]``: the controller's law parameters, live.
+"""``hrc param list|get|set [--run DIR] SERVICE [NAME [VALUE]]``: live parameters of a running cell.
 
-Like ``ros2 param``: ``hrc param set --run out/run-1 controller translation.b_d 160``. The controller
-validates the value as its YAML is validated (services/controller/params.py) and blends to it over
-0.5 s without a bump; every change goes out on keys.param_change (recorded, listed by hrc up as
-``parameter_changes``). Only the operator identity may set (the cell's ACL, hrc/zenohcfg.py);
-``--persist`` also writes the value into the controller's YAML, so that it survives a restart.
+Like ``ros2 param``: ``hrc param set --run out/run-1 controller translation.b_d 160``. Two services
+have them:
 
-Exit codes: 0 done; 2 refused (not a parameter, a value out of its bounds: the field's reason, or a
-service other than the controller); 3 no answer (the cell not reachable, or this identity not
-allowed to ask: only the operator may set).
+- ``controller``: the law parameters. The controller validates the value as its YAML is validated
+  (services/controller/params.py) and blends to it over 0.5 s without a bump; ``--persist`` also
+  writes the value into the controller's YAML, so that it survives a restart.
+- ``safety_walls``: the speed limits and the walls (``limits.speed``, ``walls.x.hi``, ...;
+  services/safety_walls/params.py), validated as the cell spec is, and accepted only with the robot
+  at rest (robot states fresh and still for 0.5 s: no recent state is not rest) and its current
+  pose inside the new inner walls. Not persisted: the walls are the cell spec's, shared by every
+  service; edit cell.yaml for the next start.
+
+Every change goes out on ``<service>/param/change`` (recorded, shown by hrc monitor and the Foxglove
+view, listed by hrc up as ``parameter_changes``). Only the operator identity may set (the cell's
+ACL, hrc/zenohcfg.py).
+
+Exit codes: 0 done; 2 refused (not a parameter, a value out of its bounds: the field's reason; for
+the supervisor also: the robot moving or not known to be at rest, or the new walls would leave it
+outside; a service without live parameters); 3 no answer (the cell not reachable, or this identity
+not allowed to ask: only the operator may set).
 """
 
 from __future__ import annotations
@@ -31,17 +42,24 @@ from hrc import findcell, zenohcfg
 
 EXIT_OK, EXIT_REFUSED, EXIT_NO_ANSWER = 0, 2, 3
 QUERY_TIMEOUT_S = 5.0
-SERVICES_WITH_PARAMS = ("controller",)
+SERVICES_WITH_PARAMS = ("controller", "safety_walls")
+
+
+def service_keys(keys: Keys, service: str) -> tuple[str, str]:
+    """(get, set) key expressions of one service's live parameters."""
+    if service == "safety_walls":
+        return keys.safety_param_get, keys.safety_param_set
+    return keys.param_get, keys.param_set
 
 
 class ChangeWatch:
-    """hrc up's list of the parameter changes the controller accepted during the run."""
+    """hrc up's list of the parameter changes the controller and the supervisor accepted during the run."""
 
     def __init__(self, session: zenoh.Session, keys: Keys) -> None:
         self.lock = threading.Lock()
         self.changes: list[dict] = []
         self.dec = decoder(ParamChange)
-        self.sub: zenoh.Subscriber | None = session.declare_subscriber(keys.param_change, self._on)
+        self.sub: zenoh.Subscriber | None = session.declare_subscriber(keys.param_change_all, self._on)
 
     def _on(self, sample: zenoh.Sample) -> None:
         try:
@@ -119,18 +137,24 @@ def run(args: argparse.Namespace) -> int:
     if args.verb == "set" and args.value is None:
         print("hrc param set: give NAME VALUE", file=sys.stderr)
         return EXIT_REFUSED
+    if args.persist and args.service != "controller":
+        print(f"hrc param: --persist writes only the controller's YAML; the {args.service}'s limits and "
+              "walls are the cell spec's (cell.yaml, shared by every service): edit it for the next start",
+              file=sys.stderr)
+        return EXIT_REFUSED
     identity = args.identity or (zenohcfg.OPERATOR if args.verb == "set" else zenohcfg.MONITOR)
     opened = _session(args, identity)
     if isinstance(opened, str):
         print(f"hrc param: {opened}", file=sys.stderr)
         return EXIT_NO_ANSWER
     session, keys = opened
+    get_key, set_key = service_keys(keys, args.service)
     try:
         if args.verb == "set":
             req = msgspec.json.encode({"name": args.name, "value": args.value, "by": identity})
-            answer = _ask(session, keys.param_set, req)
+            answer = _ask(session, set_key, req)
         else:
-            answer = _ask(session, keys.param_get, b"{}")
+            answer = _ask(session, get_key, b"{}")
     finally:
         session.close()
     if answer is None:
@@ -138,21 +162,31 @@ def run(args: argparse.Namespace) -> int:
               f"the identity {identity!r} may not ask this: only {zenohcfg.OPERATOR!r} may set)",
               file=sys.stderr)
         return EXIT_NO_ANSWER
+    try:  # the service's answer is read as any input from the network: a malformed one is no answer
+        return _show(args, answer)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        print(f"hrc param: a malformed answer from the {args.service}: {exc!r}", file=sys.stderr)
+        return EXIT_NO_ANSWER
+
+
+def _show(args: argparse.Namespace, answer: dict) -> int:
+    """Print one answer (and persist a controller change if asked); the exit code."""
     if not answer.get("ok"):
         print(f"hrc param: refused: {answer.get('detail', '')}", file=sys.stderr)
         return EXIT_REFUSED
     if args.verb == "list":
         for name, value in answer["params"].items():
-            print(f"{name} = {value:g}")
+            print(f"{name} = {value:.10g}")
         return EXIT_OK
     if args.verb == "get":
         if args.name not in answer["params"]:
             print(f"hrc param: {args.name!r} is not a parameter of the {args.service}", file=sys.stderr)
             return EXIT_REFUSED
-        print(f"{answer['params'][args.name]:g}")
+        print(f"{answer['params'][args.name]:.10g}")
         return EXIT_OK
     change = answer["change"]
-    print(f"{change['name']}: {change['old']:g} -> {change['new']:g} (blended over {change['blend_s']:g} s)")
+    how = f"blended over {change['blend_s']:g} s" if change.get("blend_s") else "at rest, at once"
+    print(f"{change['name']}: {change['old']:.10g} -> {change['new']:.10g} ({how})")
     if args.persist:
         run_config = Path(args.run) / "controller.yaml" if args.run else None
         config = Path(args.config) if args.config else run_config
@@ -170,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``hrc param`` to the umbrella command."""
-    p = sub.add_parser("param", help="list, get or set the controller's law parameters, live",
+    p = sub.add_parser("param", help="list, get or set live parameters (controller; safety_walls at rest)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("verb", choices=("list", "get", "set"))
     p.add_argument("service")

@@ -78,18 +78,22 @@ HISTORY_READERS: tuple[str, ...] = ("recorder", "monitor", "operator")
 PUTS: dict[str, tuple[str, ...]] = {
     "sensor_gw": (_K.wrench,),
     "controller": (_K.command, _K.identify, _K.param_change),
-    "safety_walls": (_K.approved, _K.safety_status),
+    "safety_walls": (_K.approved, _K.safety_status, _K.safety_param_change),
     "robot_gw": (_K.robot_state,),
     "recorder": (),
 }
 """Data keys each service alone may publish (besides its own log)."""
-QUERYABLES: dict[str, tuple[str, ...]] = {"sensor_gw": (_K.tare,), "safety_walls": (_K.safety_reset,),
-                                          "controller": (_K.param_get, _K.param_set)}
+QUERYABLES: dict[str, tuple[str, ...]] = {
+    "sensor_gw": (_K.tare,),
+    "safety_walls": (_K.safety_reset, _K.safety_param_get, _K.safety_param_set),
+    "controller": (_K.param_get, _K.param_set),
+}
 """Queryables each service alone may declare and answer (besides its own health)."""
-OPERATOR_QUERIES: tuple[str, ...] = (_K.tare, _K.safety_reset, _K.param_set)
+OPERATOR_QUERIES: tuple[str, ...] = (_K.tare, _K.safety_reset, _K.param_set, _K.safety_param_set)
 """Queries only the operator identity may ask (a live parameter change among them: hrc param set)."""
-EVERYONE_QUERIES: tuple[str, ...] = (_K.health_all, _K.param_get)
-"""Queries every identity may ask (health; the controller's parameters: hrc param list/get)."""
+EVERYONE_QUERIES: tuple[str, ...] = (_K.health_all, _K.param_get, _K.safety_param_get)
+"""Queries every identity may ask (health; the controller's and the supervisor's parameters:
+hrc param list/get)."""
 
 
 def dev_password(identity: str) -> str:

@@ -31,6 +31,7 @@ from common.messages import (
 from common.runner import Service
 from core.units import NS_PER_S
 from services.safety_walls.config import SafetyConfig
+from services.safety_walls.live import LiveParams
 from services.safety_walls.supervisor import SafetySupervisor, supervisor_params
 
 COUNTERS = ("approved", "vetoed", "scaled", "malformed", "resets", "latched")
@@ -72,6 +73,7 @@ class SafetyShell:
         svc.liveliness_subscriber(keys.alive("sensor_gw"), self._on_sensor_alive)
         self.armed = False
         svc.queryable(keys.safety_reset, self._on_reset)
+        self.live = LiveParams(self)  # hrc param for the limits and walls, at rest only (live.py)
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         msg = decode_or_count(sample, self._dec_state, self.health)
@@ -192,6 +194,7 @@ class SafetyShell:
                 self.arm()
             if beats % max(1, int(self.config.heartbeat_hz)) == 0:
                 svc.keep_realtime()  # threads Zenoh started since
+            self.live.beat()  # the rest watch samples the newest state here, not per cycle
             st = self.status()
             self.pub_status.put(encode(st))
             if st.latched != last_latched:

@@ -1,0 +1,225 @@
+"""safety_walls' live limits and walls: names, validation, the at-rest rule. Pure, no I/O.
+
+A parameter is one number of the cell spec the supervisor enforces and robot_gw does not check:
+
+- ``limits.speed`` and ``limits.rot_speed`` (the cell spec's ``limits:``, m/s and rad/s);
+- ``walls.<axis>.<field>``, axis ``x y z`` (``walls.position[0..2]``, m) or ``rx ry rz``
+  (``walls.orientation[0..2]``, rad), field ``lo hi margin h`` (core.walls.WallAxis).
+
+``limits.a_max``, ``limits.rot_a_max`` and ``limits.horizon_cycles`` are not live: robot_gw brakes
+along the same ramp and refuses an approval computed with another. A new value is validated exactly
+as the cell spec is (msgspec's bounds and WallAxis/WallParams' own checks: lo < hi, margin > 0,
+orientation reach <= 90 deg); a refusal names the field (``$.walls.position[0].hi``) and the reason.
+
+A change is accepted only at rest (:class:`RestWatch`, fail-safe: no recent robot state is not
+rest), and a wall change only if the robot's current pose is inside the new inner walls of the axis
+it changes (:func:`outside`), so that no change can leave the robot between or beyond a wall.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import msgspec
+
+from common.cell import Limits
+from common.messages import ParamChange, RobotState, Vec6
+from core.units import NS_PER_S
+from core.vectors import AXES, Zone
+from core.walls import WallParams, orientation_coordinates, zones
+from services.safety_walls.supervisor import SupervisorParams
+
+SERVICE = "safety_walls"
+LIMITS = ("speed", "rot_speed")
+WALL_FIELDS = ("lo", "hi", "margin", "h")
+REST_WINDOW_S = 0.5
+"""s of robot states, all fresh and all still, before the robot counts as at rest."""
+REST_SPEED_MPS = 0.001
+"""m/s: a commanded step (robot_gw's last_step) or the measured motion over the window slower than
+this counts as still (1 mm/s; a step of 4 um at 4 ms)."""
+REST_ROT_SPEED_RADPS = 0.002
+"""rad/s: the same for rotation (0.11 deg/s)."""
+
+
+class ParamError(ValueError):
+    """A name that is no parameter, or a value the field's bounds refuse (the text says which)."""
+
+
+def _where(name: str) -> tuple[str, int, str]:
+    """('limits', -1, field) or ('position'|'orientation', index, field) for a parameter name."""
+    head, _, rest = name.partition(".")
+    if head == "limits" and rest in LIMITS:
+        return "limits", -1, rest
+    axis, _, field = rest.partition(".")
+    if head == "walls" and axis in AXES and field in WALL_FIELDS:
+        i = AXES.index(axis)
+        return ("position", i, field) if i < 3 else ("orientation", i - 3, field)
+    raise ParamError(f"{name!r} is not a parameter of the safety_walls; one of: limits.speed, "
+                     f"limits.rot_speed, walls.<{'|'.join(AXES)}>.<{'|'.join(WALL_FIELDS)}>")
+
+
+def names(sp: SupervisorParams) -> dict[str, float]:
+    """Every live parameter and its value now."""
+    out = {"limits.speed": float(sp.speed), "limits.rot_speed": float(sp.rot_speed)}
+    for i, ax in enumerate((*sp.walls.position, *sp.walls.orientation)):
+        for f in WALL_FIELDS:
+            out[f"walls.{AXES[i]}.{f}"] = float(getattr(ax, f))
+    return out
+
+
+def _number(name: str, value: object) -> float:
+    try:
+        v = float(value)  # type: ignore[arg-type]  # any object: float() refuses what is no number
+    except (TypeError, ValueError):
+        raise ParamError(f"$.{name}: expected a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ParamError(f"$.{name}: expected a finite number, got {value!r}")
+    return v
+
+
+def with_value(sp: SupervisorParams, name: str, value: object) -> SupervisorParams:
+    """The supervisor's parameters with ``name`` set to ``value``, validated like the cell spec (its
+    Limits and WallParams, with every bound and check); ParamError, naming the field, otherwise."""
+    group, i, field = _where(name)
+    v = _number(name, value)
+    if group == "limits":
+        limits = Limits(speed=sp.speed, rot_speed=sp.rot_speed, a_max=sp.a_max, rot_a_max=sp.rot_a_max,
+                        horizon_cycles=sp.horizon_cycles)
+        data: dict[str, Any] = msgspec.to_builtins(limits)
+        data[field] = v
+        try:
+            new = msgspec.convert(data, Limits)
+        except msgspec.ValidationError as exc:
+            raise ParamError(_path(str(exc), "$.limits")) from None
+        return msgspec.structs.replace(sp, speed=new.speed, rot_speed=new.rot_speed)
+    data = msgspec.to_builtins(sp.walls)
+    data[group][i][field] = v
+    try:
+        walls = msgspec.convert(data, WallParams)
+    except msgspec.ValidationError as exc:
+        raise ParamError(_path(str(exc), "$.walls")) from None
+    return msgspec.structs.replace(sp, walls=walls)
+
+
+def _path(text: str, root: str) -> str:
+    """msgspec's message with its path from the cell spec's root (``$.position[0]`` -> ``$.walls...``)."""
+    if "`$" in text:
+        return text.replace("`$", f"`{root}")
+    return f"{root}: {text}"
+
+
+def wall_axis(name: str) -> int | None:
+    """The axis (0..5) a wall parameter changes, None for a limit."""
+    group, i, _ = _where(name)
+    if group == "limits":
+        return None
+    return i if group == "position" else 3 + i
+
+
+def outside(walls: WallParams, pose: Vec6, axis: int | None = None) -> str:
+    """'' if ``pose`` is inside the inner walls (of ``axis`` only, or of all six), else which axes are
+    not and where: a wall change may not leave the robot between or beyond the walls it changes."""
+    if not all(math.isfinite(v) for v in pose):
+        return "the robot's pose is not finite"
+    rot = orientation_coordinates((pose[3], pose[4], pose[5]), walls.centre_abc)
+    coords = (pose[0], pose[1], pose[2], *rot)
+    bad = []
+    for i, z in enumerate(zones((pose[0], pose[1], pose[2]), rot, walls)):
+        if z is not Zone.INSIDE and axis in (None, i):
+            ax = (*walls.position, *walls.orientation)[i]
+            where = f"inner wall [{ax.lo:g}, {ax.hi:g}]"
+            bad.append(f"{AXES[i]} at {coords[i]:.4f} is {z.name.lower()} ({where})")
+    if not bad:
+        return ""
+    return "the robot's current pose would be outside the new inner walls: " + "; ".join(bad)
+
+
+def _speeds(step: Vec6, cycle_s: float) -> tuple[float, float]:
+    t = math.sqrt(step[0] ** 2 + step[1] ** 2 + step[2] ** 2) / cycle_s
+    r = math.sqrt(step[3] ** 2 + step[4] ** 2 + step[5] ** 2) / cycle_s
+    return t, r
+
+
+def _angle(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    """rad between the orientations of two poses (their A B C), whatever the angles' wrap."""
+    return math.sqrt(sum(v * v for v in orientation_coordinates((a[3], a[4], a[5]), (b[3], b[4], b[5]))))
+
+
+def _still(step: Vec6, cycle_s: float) -> bool:
+    if len(step) != 6 or not all(math.isfinite(v) for v in step):
+        return False
+    t, r = _speeds(step, cycle_s)
+    return t <= REST_SPEED_MPS and r <= REST_ROT_SPEED_RADPS
+
+
+class RestWatch:
+    """Whether the robot is known to be at rest: sampled at the heartbeat's rate, never per cycle.
+
+    At rest means: for the last REST_WINDOW_S every sample saw a fresh robot state (not older than
+    the supervisor's state_timeout), robot_gw's commanded step in each was still (REST_SPEED_MPS),
+    the measured pose and robot_gw's commanded sum moved less than the window at that speed allows,
+    and, at the request, the newest state is fresh and still and the last approved step is still.
+    Anything missing (no state yet, a gap, a stale state, a short history) is not rest.
+    """
+
+    def __init__(self, cycle_s: float, state_timeout_s: float, window_s: float = REST_WINDOW_S) -> None:
+        self.cycle_s = cycle_s
+        self.state_timeout_ns = round(state_timeout_s * NS_PER_S)
+        self.window_ns = round(window_s * NS_PER_S)
+        # (now_ns, fresh, pose, commanded, last_step)
+        self.samples: deque[tuple[int, bool, Vec6, Vec6, Vec6]] = deque()
+
+    def observe(self, state: RobotState | None, state_age_ns: int, now_ns: int) -> None:
+        """One heartbeat's look at the newest robot state (None: none yet) and its age."""
+        if state is None:
+            self.samples.clear()
+            return
+        fresh = 0 <= state_age_ns <= self.state_timeout_ns
+        self.samples.append((now_ns, fresh, state.pose, state.commanded, state.last_step))
+        while len(self.samples) > 2 and self.samples[1][0] <= now_ns - self.window_ns:
+            self.samples.popleft()  # keep one sample at or before the window's start
+
+    def why_not(self, state: RobotState | None, state_age_ns: int, now_ns: int,
+                last_approved: Vec6) -> str:
+        """'' when the robot is known to be at rest now, else why it is not (or not known to be)."""
+        if state is None:
+            return "no robot state seen yet: the robot is not known to be at rest"
+        if not 0 <= state_age_ns <= self.state_timeout_ns:
+            return (f"the newest robot state is {state_age_ns / NS_PER_S:.3f} s old (more than "
+                    f"{self.state_timeout_ns / NS_PER_S:g} s): the robot is not known to be at rest")
+        if not _still(state.last_step, self.cycle_s):
+            t, r = _speeds(state.last_step, self.cycle_s)
+            return f"the robot is moving ({t:.4f} m/s, {r:.4f} rad/s commanded): change only at rest"
+        if not _still(last_approved, self.cycle_s):
+            return "the supervisor's last approved step is a motion: change only at rest"
+        window = [s for s in self.samples if s[0] >= now_ns - self.window_ns]
+        if not self.samples or self.samples[0][0] > now_ns - self.window_ns:
+            seen = (now_ns - self.samples[0][0]) / NS_PER_S if self.samples else 0.0
+            return (f"robot states watched for {seen:.2f} s only, {self.window_ns / NS_PER_S:g} s at rest "
+                    "are needed: try again")
+        if not all(s[1] for s in window):
+            return (f"a robot state was stale within the last {self.window_ns / NS_PER_S:g} s: the robot "
+                    "is not known to be at rest")
+        if not all(_still(s[4], self.cycle_s) for s in window):
+            return f"the robot moved within the last {self.window_ns / NS_PER_S:g} s: change only at rest"
+        poses = [s[2] for s in window] + [state.pose]
+        cms = [s[3] for s in window] + [state.commanded]
+        span_s = max(self.window_ns / NS_PER_S, self.cycle_s)
+        for what, vecs in (("measured pose", poses), ("commanded sum", cms)):
+            if any(len(v) != 6 or not all(math.isfinite(x) for x in v) for v in vecs):
+                return f"the robot's {what} is not finite: not known to be at rest"
+            d_t = max(math.dist(a[0:3], vecs[0][0:3]) for a in vecs)
+            # KUKA A B C wrap at +-pi (C = 180 deg reads as -180 deg): the angle between orientations
+            d_r = max(_angle(a, vecs[0]) if what == "measured pose" else math.dist(a[3:6], vecs[0][3:6])
+                      for a in vecs)
+            if d_t > REST_SPEED_MPS * span_s or d_r > REST_ROT_SPEED_RADPS * span_s:
+                return (f"the robot's {what} moved {d_t * 1000:.2f} mm, {d_r:.4f} rad within the last "
+                        f"{span_s:g} s: change only at rest")
+        return ""
+
+
+def change(name: str, old: float, new: float, stamp_ns: int, by: str = "") -> ParamChange:
+    """The record of one accepted change (no blend: the robot is at rest)."""
+    return ParamChange(name=name, old=old, new=new, stamp_ns=stamp_ns, blend_s=0.0, by=by, service=SERVICE)

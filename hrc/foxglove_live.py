@@ -4,8 +4,10 @@
 a read-only Zenoh session (the monitor's credentials: the access-control list lets it subscribe and
 ask for health, nothing else), and serves on ``ws://127.0.0.1:PORT`` the same channels, schemas and
 JSON as a recording (services.recorder.writer.Transcoder), the derived frame transforms and 3D scene
-included. It never publishes into the cell: the server offers no client publishing, services or
-parameters, and the session only subscribes and queries health.
+included; every live parameter change (hrc param set) also as a foxglove.Log line on
+``hrc/<cell>/foxglove/parameters`` (who, what, old, new), and a change of the supervisor's walls
+redraws them where it now enforces them. It never publishes into the cell: the server offers no
+client publishing, services or parameters, and the session only subscribes and queries health.
 
 Zenoh callbacks only append to a bounded queue (the oldest sample goes first when it is full, and
 is counted); one thread transcodes and hands records to the server. A channel is advertised when
@@ -29,7 +31,7 @@ from common.bus import Stopper, zenoh_config
 from common.messages import DEFAULT_CELL, Keys
 from hrc import argcheck, findcell
 from services.recorder.config import RecorderConfig
-from services.recorder.scene import SceneParams, load_scene
+from services.recorder.scene import LOG_SCHEMA, PARAMETERS, SceneParams, load_scene
 from services.recorder.writer import Transcoder
 
 if TYPE_CHECKING:
@@ -48,6 +50,8 @@ class ChannelSink(Transcoder):
         super().__init__(RecorderConfig(), cell, scene)
         self.context = context
         self.channels: dict[str, foxglove.Channel] = {}
+        # advertised from the start, so that a Log panel can subscribe before the first change
+        self._channel(self.prefix + PARAMETERS, LOG_SCHEMA)
 
     def _channel(self, topic: str, schema: str) -> foxglove.Channel:
         ch = self.channels.get(topic)

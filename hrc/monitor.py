@@ -19,6 +19,10 @@ The robot's motion is read from robot/state: TCP speed over the last SPEED_STATE
 robot_gw's packet arrival stamps), the running counts of states and of braking states (a step
 robot_gw made without an approval). ``--json`` without ``--once`` prints one snapshot per line
 every ``--interval`` seconds until stopped, for scripts that follow the cell (scripts/compose-check.sh).
+
+Live parameter changes (hrc param set: the controller's law parameters, the supervisor's limits and
+walls) are shown newest last, who, what, old, new and when: the ones made since the monitor started
+and the last ones the services' history caches still hold (common.history.LateJoiner; ten each).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import msgspec
 import zenoh
 
 from common.bus import Stopper, percentiles, query_health, undeclare, zenoh_config
+from common.history import LateJoiner
 from common.messages import (
     DEFAULT_CELL,
     SERVICES,
@@ -44,6 +49,7 @@ from common.messages import (
     Intention,
     Keys,
     MotionCommand,
+    ParamChange,
     RobotState,
     SafetyStatus,
     Zone,
@@ -56,6 +62,7 @@ from hrc.topic import cell_arg
 
 RATE_WINDOW_S = 2.0
 SPEED_STATES = 25  # robot/state samples the speed is taken over (0.1 s at 4 ms)
+PARAM_CHANGES_SHOWN = 8  # the most recent parameter changes kept and shown
 HEALTH_TIMEOUT_S = 3.0  # --once: how long the health query waits for all five (it ends when all answered)
 EXIT_OK, EXIT_UNHEALTHY, EXIT_UNREACHABLE, EXIT_NO_CELL = 0, 1, 2, 3
 E2E_SOURCE = "message stamps: ApprovedCommand.stamp_ns (safety_walls) - wrench_recv_ns (sensor_gw)"
@@ -82,6 +89,21 @@ class CellView:
         self.robot_last: RobotState | None = None
         self.robot_last_at = 0.0
         self.robot_track: deque[tuple[int, tuple[float, float, float]]] = deque(maxlen=SPEED_STATES + 1)
+        self.param_changes: list[ParamChange] = []  # newest last, at most PARAM_CHANGES_SHOWN
+        self._param_dec = msgspec.msgpack.Decoder(ParamChange)
+
+    def on_param_change(self, sample: zenoh.Sample) -> None:
+        """A parameter change, live or from a history cache (the LateJoiner keeps out repeats)."""
+        try:
+            change = self._param_dec.decode(sample.payload.to_bytes())
+        except (msgspec.DecodeError, msgspec.ValidationError):
+            with self.lock:
+                self.malformed += 1
+            return
+        with self.lock:
+            self.param_changes.append(change)
+            self.param_changes.sort(key=lambda c: c.stamp_ns)
+            del self.param_changes[:-PARAM_CHANGES_SHOWN]
 
     def on_sample(self, sample: zenoh.Sample) -> None:
         """Count and keep the newest of each message kind."""
@@ -112,6 +134,8 @@ class CellView:
                 self.command = msg
             elif isinstance(msg, SafetyStatus):
                 self.status = msg
+            elif isinstance(msg, ParamChange):
+                pass  # kept by on_param_change (live and cached, without repeats)
             elif isinstance(msg, ApprovedCommand) and msg.wrench_recv_ns:
                 self.e2e_ms.append((msg.stamp_ns - msg.wrench_recv_ns) / NS_PER_MS)
                 self.arrival_ms.append((time.time_ns() - msg.wrench_recv_ns) / NS_PER_MS)
@@ -163,6 +187,11 @@ class CellView:
                 ),
                 "robot": self._robot(now),
                 "health": {s: msgspec.to_builtins(h) for s, h in sorted(self.health.items())},
+                "parameter_changes": [
+                    {**msgspec.to_builtins(c),
+                     "at": time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(c.stamp_ns / NS_PER_S))
+                     + f".{c.stamp_ns // NS_PER_MS % 1000:03d}Z"}
+                    for c in self.param_changes],
                 "malformed": self.malformed,
             }
         return out
@@ -220,7 +249,17 @@ def render(snap: dict) -> object:
            f"p99 {e2e['p99']:.2f} ms" if e2e.get("n") else "force-sample to approval: not measured")
     seen = (f"age at this monitor (adds the network): p50 {age['p50']:.2f} ms, p99 {age['p99']:.2f} ms"
             if age.get("n") else "")
-    return Group(svc, rates, axes, line, lat, seen, verdict(snap)[1])
+    parts: list = [svc, rates, axes, line, lat, seen]
+    changes = snap.get("parameter_changes") or []
+    if changes:
+        params = Table(title="parameter changes (newest last)")
+        for col in ("when (UTC)", "service", "parameter", "old", "new", "by"):
+            params.add_column(col)
+        for c in changes:
+            params.add_row(c["at"][11:23], c["service"], c["name"], f"{c['old']:.10g}", f"{c['new']:.10g}",
+                           c["by"] or "-")
+        parts.append(params)
+    return Group(*parts, verdict(snap)[1])
 
 
 def verdict(snap: dict) -> tuple[int, str]:
@@ -279,6 +318,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         sub = session.declare_subscriber(keys.all, view.on_sample)
         alive = session.liveliness().declare_subscriber(keys.alive_all, view.on_alive, history=True)
+        changes = LateJoiner(session, keys.param_change_all, view.on_param_change, HEALTH_TIMEOUT_S).declare()
         try:
             if args.json and not args.once:
                 while not stop.is_set():
@@ -307,6 +347,7 @@ def run(args: argparse.Namespace) -> int:
                         stop.wait(0.5)
                 snap = view.snapshot()
         finally:
+            changes.undeclare()
             undeclare(sub, alive)
     finally:
         session.close()

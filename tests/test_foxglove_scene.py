@@ -19,7 +19,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from common.messages import Keys, MotionCommand, RobotState, SafetyStatus, Wrench, Zone, encode
+from common.messages import Keys, MotionCommand, ParamChange, RobotState, SafetyStatus, Wrench, Zone, encode
 from core.frames import abc_to_matrix
 from services.recorder import scene
 from services.recorder.config import RecorderConfig
@@ -226,3 +226,33 @@ def test_foxglove_off_records_only_the_cells_messages(tmp_path: Path) -> None:
     w.close()
     assert [t for t, _, _, _ in assert_valid_mcap(Path(w.stats.files[0]))] == [KEYS.robot_state]
     json.dumps(FOXGLOVE_SCHEMAS)  # plain JSON, as stored in the file
+
+
+def test_a_wall_change_is_logged_and_redrawn_where_the_supervisor_now_enforces_it(tmp_path: Path) -> None:
+    """Through the recording writer (the live view's transcoder): a supervisor's ParamChange gives a
+    foxglove.Log line naming who, what, old and new, and the next walls update has the new wall; a
+    change that is no valid wall change of these walls is logged as such and draws nothing new."""
+    params, _ = scene.load_scene(SUPERVISOR_CONFIG)
+    assert params.walls is not None
+    old = params.walls.position[2]
+    w = RecordingWriter(RecorderConfig(output_dir=str(tmp_path)), KEYS.cell, scene=params)
+    t0 = 1_700_000_000_000_000_000
+    pose = (1.2, 0.0, 1.2, 0.0, 0.0, math.pi)
+    w.write(KEYS.robot_state, encode(RobotState(seq=1, stamp_ns=t0, ipoc=4, pose=pose)), t0)
+    for i, (name, new) in enumerate((("walls.z.margin", old.margin / 2), ("walls.z.hi", old.lo - 1.0)), 1):
+        ns = t0 + i * 10_000_000
+        change = ParamChange(name=name, old=getattr(old, name.rsplit(".", 1)[1]), new=new, stamp_ns=ns,
+                             blend_s=0.0, by="operator", service="safety_walls")
+        w.write(KEYS.safety_param_change, encode(change), ns)
+        w.write(KEYS.robot_state, encode(RobotState(seq=1 + i, stamp_ns=ns + 1, ipoc=4, pose=pose)), ns + 1)
+    w.close()
+    got = assert_valid_mcap(Path(w.stats.files[0]))
+    logs = [obj for topic, schema, obj, _ in got if topic == f"{KEYS.prefix}/{scene.PARAMETERS}"]
+    assert [schema for topic, schema, _, _ in got if topic.endswith(scene.PARAMETERS)] == ["foxglove.Log"] * 2
+    assert "safety_walls walls.z.margin:" in logs[0]["message"] and "by operator" in logs[0]["message"]
+    assert "not drawn" in logs[1]["message"]
+    walls = [obj for topic, _, obj, _ in got if topic == f"{KEYS.prefix}/foxglove/walls"]
+    outer = next(e for e in walls[-1]["entities"] if e["id"] == "walls/outer")["cubes"][0]["size"]["z"]
+    assert outer == pytest.approx(old.hi - old.lo + old.margin)  # 2 x the halved margin
+    first = next(e for e in walls[0]["entities"] if e["id"] == "walls/outer")["cubes"][0]["size"]["z"]
+    assert first == pytest.approx(old.hi - old.lo + 2 * old.margin)

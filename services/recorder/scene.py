@@ -22,15 +22,20 @@ import msgspec
 import numpy as np
 
 from common.config import ConfigError, load
-from common.messages import MotionCommand, RobotState, SafetyStatus, Vec3, Wrench, Zone
+from common.messages import MotionCommand, ParamChange, RobotState, SafetyStatus, Vec3, Wrench, Zone
 from core.frames import abc_to_matrix
 from core.payload import PayloadParams, external_wrench
 from core.units import NS_PER_S
 from core.walls import WallParams
+from services.safety_walls.params import ParamError, walls_with_value  # pure: the supervisor's own rule
 
 WORLD, BASE, FLANGE, TOOL = "world", "base", "flange", "tool"
 TF, WALLS, SCENE = "foxglove/tf", "foxglove/walls", "foxglove/scene"
+PARAMETERS = "foxglove/parameters"  # each live parameter change as a foxglove.Log line
 """Derived channels, relative to the cell prefix."""
+LOG_SCHEMA = "foxglove.Log"
+LOG_WARNING = 3  # foxglove.LogLevel: a change of a safety limit is worth noticing
+SAFETY_WALLS = "safety_walls"
 TF_SCHEMA, SCENE_SCHEMA = "foxglove.FrameTransforms", "foxglove.SceneUpdate"
 
 SCENE_PERIOD_S = 0.05  # payload and arrows at 20 Hz: the panel's eye needs no more
@@ -234,7 +239,29 @@ class SceneDeriver:
             return []
         if isinstance(msg, RobotState):
             return self._on_state(msg)
+        if isinstance(msg, ParamChange):
+            return self._on_param(msg)
         return []
+
+    def _on_param(self, msg: ParamChange) -> list[Derived]:
+        """A live change as a log line (who, what, old, new); a wall change also redraws the walls
+        as the supervisor now enforces them (the cell spec's walls are only where they started)."""
+        how = f"blended over {msg.blend_s:g} s" if msg.blend_s else "at once"
+        line = (f"{msg.service} {msg.name}: {msg.old:.10g} -> {msg.new:.10g} by {msg.by or 'unnamed'} "
+                f"({how})")
+        stamp = msg.stamp_ns
+        log = {"timestamp": {"sec": stamp // NS_PER_S, "nsec": stamp % NS_PER_S}, "level": LOG_WARNING,
+               "message": line, "name": msg.service, "file": "", "line": 0}
+        walls = self.params.walls
+        if msg.service == SAFETY_WALLS and msg.name.startswith("walls.") and walls is not None:
+            try:
+                new = walls_with_value(walls, msg.name, msg.new)
+            except ParamError:
+                log["message"] = line + " (not drawn: not a valid wall change of these walls)"
+            else:
+                self.params = msgspec.structs.replace(self.params, walls=new)
+                self._last_walls = None  # redrawn with the next robot state
+        return [Derived(PARAMETERS, LOG_SCHEMA, log, stamp)]
 
     def _on_state(self, s: RobotState) -> list[Derived]:
         ns = s.stamp_ns

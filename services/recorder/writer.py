@@ -37,7 +37,7 @@ from mcap.data_stream import RecordBuilder
 from mcap.records import ChunkIndex
 from mcap.writer import CompressionType, Writer
 
-from common.messages import TYPE_BY_TOPIC, Health, decode_any, decoder
+from common.messages import TYPE_BY_TOPIC, Health, ParamChange, decode_any, decoder
 from core.units import NS_PER_S
 from services.recorder import schemas
 from services.recorder.config import RecorderConfig
@@ -126,7 +126,7 @@ class Transcoder:
             stamp = getattr(msg, "stamp_ns", 0) or recv_ns
             seq = getattr(msg, "seq", 0) & UINT32_MASK
             self._add(key, name, data, recv_ns, stamp, seq)
-        if self._scene is not None and route.kind == "msg":
+        if self._scene is not None and (route.kind == "msg" or isinstance(msg, ParamChange)):
             for d in self._scene.on(msg):
                 topic = self.prefix + d.channel
                 if self._wants(topic, d.schema):

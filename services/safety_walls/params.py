@@ -82,7 +82,7 @@ def _number(name: str, value: object) -> float:
 def with_value(sp: SupervisorParams, name: str, value: object) -> SupervisorParams:
     """The supervisor's parameters with ``name`` set to ``value``, validated like the cell spec (its
     Limits and WallParams, with every bound and check); ParamError, naming the field, otherwise."""
-    group, i, field = _where(name)
+    group, _, field = _where(name)
     v = _number(name, value)
     if group == "limits":
         limits = Limits(speed=sp.speed, rot_speed=sp.rot_speed, a_max=sp.a_max, rot_a_max=sp.rot_a_max,
@@ -94,13 +94,22 @@ def with_value(sp: SupervisorParams, name: str, value: object) -> SupervisorPara
         except msgspec.ValidationError as exc:
             raise ParamError(_path(str(exc), "$.limits")) from None
         return msgspec.structs.replace(sp, speed=new.speed, rot_speed=new.rot_speed)
-    data = msgspec.to_builtins(sp.walls)
+    return msgspec.structs.replace(sp, walls=walls_with_value(sp.walls, name, v))
+
+
+def walls_with_value(walls: WallParams, name: str, value: object) -> WallParams:
+    """The walls with the wall parameter ``name`` set, checked as the cell spec's walls are; also what
+    the recorder's and the live view's 3D scene apply when a change is published."""
+    group, i, field = _where(name)
+    if group == "limits":
+        raise ParamError(f"{name!r} is not a wall parameter")
+    v = _number(name, value)
+    data = msgspec.to_builtins(walls)
     data[group][i][field] = v
     try:
-        walls = msgspec.convert(data, WallParams)
+        return msgspec.convert(data, WallParams)
     except msgspec.ValidationError as exc:
         raise ParamError(_path(str(exc), "$.walls")) from None
-    return msgspec.structs.replace(sp, walls=walls)
 
 
 def _path(text: str, root: str) -> str:

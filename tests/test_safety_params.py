@@ -91,23 +91,34 @@ def test_every_accepted_value_is_a_valid_cell_spec(name: str, value: float) -> N
     msgspec.convert({"speed": new.speed, "rot_speed": new.rot_speed}, Limits)
 
 
-@settings(max_examples=300, deadline=None)
-@given(st.integers(0, 5), st.floats(-0.6, 0.6), st.sampled_from(("lo", "hi")), st.floats(-0.5, 0.5))
-def test_outside_refuses_exactly_the_poses_not_inside_the_new_inner_walls(
+@settings(max_examples=500, deadline=None)
+@given(st.integers(0, 5), st.floats(-0.6, 0.6), st.sampled_from(("lo", "hi", "margin")), st.floats(-0.5, 0.5))
+def test_a_wall_change_never_leaves_the_robot_beyond_or_deeper_outside(
         axis: int, offset: float, field: str, wall: float) -> None:
+    """Accepted exactly when, on the changed axis, the new walls leave the robot not beyond the outer
+    wall and not further outside the inner walls than the old ones did (inside stays inside)."""
     pose = list(POSE)
     pose[axis] += offset if axis < 3 else offset / 4  # rotations: small
+    old = sp()
+    base = 0.0 if field == "margin" else (CENTRE[axis] if axis < 3 else 0.0)
     try:
-        new = params.with_value(sp(), f"walls.{AXES[axis]}.{field}",
-                                (CENTRE[axis] if axis < 3 else 0.0) + wall)
+        new = params.with_value(old, f"walls.{AXES[axis]}.{field}", base + abs(wall) if field == "margin"
+                                else base + wall)
     except params.ParamError:
         return
-    rot = orientation_coordinates((pose[3], pose[4], pose[5]), new.walls.centre_abc)
-    inside = zones((pose[0], pose[1], pose[2]), rot, new.walls)[axis] is Zone.INSIDE
-    why = params.outside(new.walls, tuple(pose), axis)  # type: ignore[arg-type]  # six by construction
-    assert (why == "") == inside
-    if not inside:
-        assert "outside the new inner walls" in why
+    ok = params.outside(new.walls, tuple(pose), axis, old.walls) == ""  # type: ignore[arg-type]  # six by construction
+
+    def where(walls: WallParams) -> tuple[Zone, float]:
+        rot = orientation_coordinates((pose[3], pose[4], pose[5]), walls.centre_abc)
+        x = (*pose[0:3], *rot)[axis]
+        ax = (*walls.position, *walls.orientation)[axis]
+        return zones((pose[0], pose[1], pose[2]), rot, walls)[axis], max(0.0, x - ax.hi, ax.lo - x)
+
+    z_new, d_new = where(new.walls)
+    z_old, d_old = where(old.walls)
+    assert ok == (z_new is not Zone.BEYOND and d_new <= d_old)
+    if z_old is Zone.INSIDE and ok:
+        assert z_new is Zone.INSIDE  # a robot inside stays inside
 
 
 def test_outside_names_the_axis_and_judges_only_the_changed_one() -> None:
@@ -115,6 +126,13 @@ def test_outside_names_the_axis_and_judges_only_the_changed_one() -> None:
     new = params.with_value(new, "walls.z.hi", "0.95")
     assert "z at 1.0000 is beyond" in params.outside(new.walls, POSE, params.wall_axis("walls.z.hi"))
     assert "z at" in params.outside(new.walls, POSE)  # all six
+    between = params.with_value(new, "walls.z.hi", "0.97")  # z = 1.0: 30 mm out, 20 mm inside the outer
+    wider = params.with_value(between, "walls.z.lo", "0.8")  # still 30 mm out: no deeper, allowed
+    assert params.outside(wider.walls, POSE, 2, between.walls) == ""
+    assert params.outside(between.walls, POSE, 2, wider.walls) == ""  # the same depth either way
+    deeper = params.with_value(between, "walls.z.hi", "0.96")
+    assert "z at 1.0000 is between" in params.outside(deeper.walls, POSE, 2, between.walls)
+    assert params.outside(between.walls, POSE, 2, deeper.walls) == ""  # back out: shallower, allowed
     assert params.outside(new.walls, POSE, params.wall_axis("walls.x.hi")) == ""  # x is inside
     assert params.wall_axis("walls.rz.lo") == 5 and params.wall_axis("limits.speed") is None
     assert params.outside(WALLS, (math.nan, *POSE[1:])) != ""

@@ -80,7 +80,7 @@ class LiveParams:
                     why = self.rest.why_not(state if n else None, now - t, now, sup.last_delta)
                 axis = params.wall_axis(name)
                 if not why and state is not None and axis is not None:
-                    why = params.outside(new.walls, state.pose, axis)
+                    why = params.outside(new.walls, state.pose, axis, sup.params.walls)
                 if why:
                     raise params.ParamError(why)
                 old = params.names(sup.params)[name]

@@ -12,8 +12,9 @@ as the cell spec is (msgspec's bounds and WallAxis/WallParams' own checks: lo < 
 orientation reach <= 90 deg); a refusal names the field (``$.walls.position[0].hi``) and the reason.
 
 A change is accepted only at rest (:class:`RestWatch`, fail-safe: no recent robot state is not
-rest), and a wall change only if the robot's current pose is inside the new inner walls of the axis
-it changes (:func:`outside`), so that no change can leave the robot between or beyond a wall.
+rest), and a wall change only if it leaves the robot's current pose, on the axis it changes, neither
+beyond the new outer wall nor further outside the inner walls than it was (:func:`outside`): a robot
+inside stays inside.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from common.cell import Limits
 from common.messages import ParamChange, RobotState, Vec6
 from core.units import NS_PER_S
 from core.vectors import AXES, Zone
-from core.walls import WallParams, orientation_coordinates, zones
+from core.walls import WallAxis, WallParams, orientation_coordinates, zones
 from services.safety_walls.supervisor import SupervisorParams
 
 SERVICE = "safety_walls"
@@ -127,18 +128,33 @@ def wall_axis(name: str) -> int | None:
     return i if group == "position" else 3 + i
 
 
-def outside(walls: WallParams, pose: Vec6, axis: int | None = None) -> str:
-    """'' if ``pose`` is inside the inner walls (of ``axis`` only, or of all six), else which axes are
-    not and where: a wall change may not leave the robot between or beyond the walls it changes."""
+def _depth(x: float, ax: WallAxis) -> float:
+    """How far ``x`` is outside the inner walls ``[lo, hi]`` (0 inside)."""
+    return max(0.0, x - ax.hi, ax.lo - x)
+
+
+def outside(walls: WallParams, pose: Vec6, axis: int | None = None, old: WallParams | None = None) -> str:
+    """'' if the walls leave ``pose`` where it may be, else which axes they do not and where.
+
+    On ``axis`` (or all six): never beyond the new outer wall, and never further outside the new inner
+    walls than it was outside ``old`` (no old: not outside at all). So a change cannot put a robot
+    that was inside between the walls or beyond them, nor push a robot that is between them deeper;
+    widening a wall, or one on the other side, stays possible while the robot is between.
+    """
     if not all(math.isfinite(v) for v in pose):
         return "the robot's pose is not finite"
     rot = orientation_coordinates((pose[3], pose[4], pose[5]), walls.centre_abc)
     coords = (pose[0], pose[1], pose[2], *rot)
+    axes = (*walls.position, *walls.orientation)
+    before = (*old.position, *old.orientation) if old is not None else None
     bad = []
     for i, z in enumerate(zones((pose[0], pose[1], pose[2]), rot, walls)):
-        if z is not Zone.INSIDE and axis in (None, i):
-            ax = (*walls.position, *walls.orientation)[i]
-            where = f"inner wall [{ax.lo:g}, {ax.hi:g}]"
+        if axis not in (None, i) or z is Zone.INSIDE:
+            continue
+        ax = axes[i]
+        was = _depth(coords[i], before[i]) if before is not None else 0.0
+        if z is Zone.BEYOND or _depth(coords[i], ax) > was:
+            where = f"inner wall [{ax.lo:g}, {ax.hi:g}], margin {ax.margin:g}"
             bad.append(f"{AXES[i]} at {coords[i]:.4f} is {z.name.lower()} ({where})")
     if not bad:
         return ""

@@ -183,6 +183,11 @@ def test_a_short_history_is_not_rest() -> None:
     assert "watched for" in w.why_not(state(), 2 * MS, now, ZERO6)
 
 
+def test_a_heartbeat_too_slow_to_watch_the_window_is_not_rest() -> None:
+    w, now = watched([(state(), 2)] * 6, beat_ms=200)  # 5 Hz: 3 looks in 0.5 s
+    assert "heartbeat_hz too low" in w.why_not(state(), 2 * MS, now, ZERO6)
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.integers(5, 29), st.sampled_from(("moving", "stale", "drift", "nan")),
        st.floats(1.05, 100.0))

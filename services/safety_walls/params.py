@@ -37,6 +37,8 @@ LIMITS = ("speed", "rot_speed")
 WALL_FIELDS = ("lo", "hi", "margin", "h")
 REST_WINDOW_S = 0.5
 """s of robot states, all fresh and all still, before the robot counts as at rest."""
+REST_MIN_SAMPLES = 5
+"""Heartbeats within the window at least (25 at the default 50 Hz): a slower heartbeat cannot know rest."""
 REST_SPEED_MPS = 0.001
 """m/s: a commanded step (robot_gw's last_step) or the measured motion over the window slower than
 this counts as still (1 mm/s; a step of 4 um at 4 ms)."""
@@ -224,6 +226,9 @@ class RestWatch:
             seen = (now_ns - self.samples[0][0]) / NS_PER_S if self.samples else 0.0
             return (f"robot states watched for {seen:.2f} s only, {self.window_ns / NS_PER_S:g} s at rest "
                     "are needed: try again")
+        if len(window) < REST_MIN_SAMPLES:
+            return (f"only {len(window)} looks at the robot state within the last "
+                    f"{self.window_ns / NS_PER_S:g} s (heartbeat_hz too low): not known to be at rest")
         if not all(s[1] for s in window):
             return (f"a robot state was stale within the last {self.window_ns / NS_PER_S:g} s: the robot "
                     "is not known to be at rest")

@@ -256,3 +256,27 @@ def test_a_wall_change_is_logged_and_redrawn_where_the_supervisor_now_enforces_i
     assert outer == pytest.approx(old.hi - old.lo + old.margin)  # 2 x the halved margin
     first = next(e for e in walls[0]["entities"] if e["id"] == "walls/outer")["cubes"][0]["size"]["z"]
     assert first == pytest.approx(old.hi - old.lo + 2 * old.margin)
+
+
+def test_a_restarted_supervisor_puts_the_drawn_walls_back_to_the_cell_specs() -> None:
+    """A live wall change lasts only as long as the supervisor run that accepted it: the heartbeat of
+    a new epoch (a restart reads the cell spec again) draws the cell spec's walls again."""
+    params, _ = scene.load_scene(SUPERVISOR_CONFIG)
+    assert params.walls is not None
+    d = scene.SceneDeriver(params)
+    pose = (1.2, 0.0, 1.2, 0.0, 0.0, math.pi)
+
+    def outer_z(ns: int) -> float:
+        out = d.on(RobotState(seq=1, stamp_ns=ns, ipoc=4, pose=pose))
+        (walls,) = [r for r in out if r.channel == scene.WALLS]  # redrawn now, not a second later
+        return next(e for e in walls.message["entities"] if e["id"] == "walls/outer")["cubes"][0]["size"]["z"]
+
+    z = params.walls.position[2]
+    spec = z.hi - z.lo + 2 * z.margin
+    d.on(SafetyStatus(seq=1, stamp_ns=1, ok=True, latched=False, epoch=11))
+    d.on(ParamChange(name="walls.z.margin", old=z.margin, new=z.margin / 2, stamp_ns=2, blend_s=0.0,
+                     service="safety_walls"))
+    assert outer_z(3) == pytest.approx(spec - z.margin)
+    d.on(SafetyStatus(seq=2, stamp_ns=4, ok=True, latched=False, epoch=11))  # the same run: kept
+    d.on(SafetyStatus(seq=1, stamp_ns=5, ok=True, latched=False, epoch=12))  # restarted
+    assert outer_z(6) == pytest.approx(spec)

@@ -216,6 +216,8 @@ class SceneDeriver:
         self._beyond = False
         self._last_scene: int | None = None
         self._last_walls: int | None = None
+        self._spec_walls = params.walls  # where a restarted supervisor puts the walls back
+        self._supervisor_epoch = 0  # the supervisor run whose live wall changes are drawn
 
     def reset(self) -> None:
         """Forget when the walls went out (a new file must carry them from its start)."""
@@ -232,6 +234,11 @@ class SceneDeriver:
             self._velocity = (msg.velocity[0], msg.velocity[1], msg.velocity[2])
             return []
         if isinstance(msg, SafetyStatus):
+            if msg.epoch != self._supervisor_epoch:  # a new supervisor run: the cell spec's walls again
+                if self._supervisor_epoch and self.params.walls != self._spec_walls:
+                    self.params = msgspec.structs.replace(self.params, walls=self._spec_walls)
+                    self._last_walls = None
+                self._supervisor_epoch = msg.epoch
             beyond = any(z == Zone.BEYOND for z in msg.zones[0:3])
             if beyond != self._beyond:
                 self._beyond = beyond
@@ -245,7 +252,8 @@ class SceneDeriver:
 
     def _on_param(self, msg: ParamChange) -> list[Derived]:
         """A live change as a log line (who, what, old, new); a wall change also redraws the walls
-        as the supervisor now enforces them (the cell spec's walls are only where they started)."""
+        as the supervisor now enforces them (the cell spec's walls are only where they started; a
+        heartbeat of a new supervisor run, which reads the cell spec again, puts them back)."""
         how = f"blended over {msg.blend_s:g} s" if msg.blend_s else "at once"
         line = (f"{msg.service} {msg.name}: {msg.old:.10g} -> {msg.new:.10g} by {msg.by or 'unnamed'} "
                 f"({how})")

@@ -12,16 +12,20 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import signal
-import sys
+import subprocess
 import threading
 import time
 from pathlib import Path
 
 import pytest
 import websockets
+import zenoh
 
+from common.bus import zenoh_config
 from common.cell import load_cell
+from common.messages import Keys, RobotState, decode
 from common.procs import free_port
 from hrc import findcell, zenohcfg
 from services.recorder.salvage import iter_messages
@@ -30,8 +34,9 @@ from tests.procs import run, start, stop
 pytestmark = pytest.mark.slow
 
 WAIT_S = 180.0  # ceilings on a loaded 2-core machine, not floors
-REST_TRIES_S = 60.0
+REST_TRIES_S = 120.0
 SUBPROTOCOL = "foxglove.sdk.v1"
+CYCLE_S = 0.004  # hrc up's simulated cell
 
 
 class FoxgloveClient:
@@ -80,6 +85,19 @@ class FoxgloveClient:
                 self.got.append(json.loads(frame[13:]))
 
 
+LINK_TRIES = 4  # a loaded 2-core machine sometimes misses a tool's 3 s TLS connect: try it again
+
+
+def tool(*args: str) -> subprocess.CompletedProcess:
+    """``python -m ARGS``, again if it could not reach the router at all (load, not behaviour: a tool
+    that got a link and then no answer is not retried)."""
+    for _ in range(LINK_TRIES):
+        r = run(*args, timeout=150)
+        if "cannot open a session" not in r.stderr and "cannot reach the router" not in r.stderr:
+            break
+    return r
+
+
 def forged_config(out: Path, endpoint: str) -> Path:
     """The monitor's certificate with the operator's real user name and password (a leaked password)."""
     conf = zenohcfg.node_config(zenohcfg.MONITOR, str(out / "pki"), str(out / "zenoh"))
@@ -91,15 +109,45 @@ def forged_config(out: Path, endpoint: str) -> Path:
     return p
 
 
+def ask_while_moving(out: Path, info: dict, deadline: float) -> tuple[float, dict]:
+    """As the operator, in this process (no start-up delay): the moment a robot state shows the drag
+    moving faster than 20 mm/s, ask the supervisor for a change. (its speed, its answer)"""
+    operator = str(out / "zenoh" / f"{zenohcfg.OPERATOR}.json5")
+    while True:  # run.json is written before the router listens
+        conf = zenoh_config(operator, [info["endpoint"]], [], "client")
+        try:
+            session = zenoh.open(conf)
+            break
+        except zenoh.ZError:
+            assert time.monotonic() < deadline, "the cell's router never answered"
+            time.sleep(0.5)
+    keys = Keys(info["cell"])
+    seen = threading.Event()
+    speed = [0.0]
+
+    def on_state(sample: zenoh.Sample) -> None:
+        st = decode(sample.payload.to_bytes(), RobotState)
+        v = math.hypot(*st.last_step[0:3]) / CYCLE_S
+        if v > 0.02 and not seen.is_set():
+            speed[0] = v
+            seen.set()
+
+    try:
+        sub = session.declare_subscriber(keys.robot_state, on_state)
+        assert seen.wait(max(1.0, deadline - time.monotonic())), "the drag never moved the robot"
+        req = json.dumps({"name": "limits.speed", "value": 0.2, "by": "operator"}).encode()
+        replies = [r.ok for r in session.get(keys.safety_param_set, payload=req, timeout=10) if r.ok]
+        sub.undeclare()
+    finally:
+        session.close()
+    assert len(replies) == 1, "no answer from the supervisor"
+    return speed[0], json.loads(replies[0].payload.to_bytes())
+
+
 def test_supervisor_limits_change_only_at_rest_by_the_operator_and_show_everywhere(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    moving_cmd = " ".join([sys.executable, "-m", "hrc.param", "set", "--run", str(out), "safety_walls",
-                           "limits.speed", "0.2"])
-    rc_file = out / "moving.rc"
     up = start("hrc", "up", "--scenario", "drag", "--duration", "200", "--out", str(out), "--summary",
-               str(out / "summary.json"), "--quiet", "--no-plot",
-               f"--at=2.0=({moving_cmd} > {out}/moving.log 2>&1; echo $? > {rc_file}.tmp; "
-               f"mv {rc_file}.tmp {rc_file}) &")
+               str(out / "summary.json"), "--quiet", "--no-plot")
     port = free_port()
     fox = None
     client = None
@@ -108,41 +156,35 @@ def test_supervisor_limits_change_only_at_rest_by_the_operator_and_show_everywhe
         deadline = time.monotonic() + WAIT_S
         while findcell.read_run(out) is None and up.poll() is None and time.monotonic() < deadline:
             time.sleep(0.2)
-        assert findcell.read_run(out) is not None, "hrc up wrote no run.json"
-        fox = start("hrc", "foxglove", "--run", str(out), "--port", str(port))
         info = findcell.read_run(out)
-        assert info is not None
+        assert info is not None, "hrc up wrote no run.json"
+        fox = start("hrc", "foxglove", "--run", str(out), "--port", str(port))
         client = FoxgloveClient(port, f"hrc/{info['cell']}/foxglove/parameters")
-        while not rc_file.exists() and up.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert rc_file.exists(), "the request during the drag never finished"
-        res["moving"] = (rc_file.read_text().strip(), (out / "moving.log").read_text())
+        res["moving"] = ask_while_moving(out, info, deadline)
         assert client.ready.wait(WAIT_S), client.error
         tries = []
         end = time.monotonic() + REST_TRIES_S
         while time.monotonic() < end:  # what an operator does: ask again once the part is still
-            r = run("hrc.param", "set", "--run", str(out), "safety_walls", "limits.speed", "0.2", timeout=150)
+            r = tool("hrc.param", "set", "--run", str(out), "safety_walls", "limits.speed", "0.2")
             tries.append((r.returncode, r.stderr.strip()))
-            if r.returncode != 2:
+            if r.returncode not in (2, 3):  # 3: no answer in 5 s, seen at a load of 20 on 2 cores
                 break
             time.sleep(1.0)
         res["tries"] = tries
-        lo = run("hrc.param", "get", "--run", str(out), "safety_walls", "walls.x.lo", timeout=150)
+        lo = tool("hrc.param", "get", "--run", str(out), "safety_walls", "walls.x.lo")
         x_lo = float(lo.stdout.split()[0])
-        res["outside"] = run("hrc.param", "set", "--run", str(out), "safety_walls", "walls.x.hi",
-                             repr(x_lo + 0.001), timeout=150)
-        res["wall"] = run("hrc.param", "set", "--run", str(out), "safety_walls", "walls.x.lo",
-                          repr(x_lo - 0.01), timeout=150)
-        res["monitor"] = run("hrc.param", "set", "--run", str(out), "--identity", "monitor", "safety_walls",
-                             "limits.speed", "0.1", timeout=150)
-        res["forged"] = run("hrc.param", "set", "--run", str(out), "--zenoh",
-                            str(forged_config(out, info["endpoint"])), "safety_walls", "limits.speed", "0.1",
-                            timeout=150)
+        res["outside"] = tool("hrc.param", "set", "--run", str(out), "safety_walls", "walls.x.hi",
+                              repr(x_lo + 0.001))
+        res["wall"] = tool("hrc.param", "set", "--run", str(out), "safety_walls", "walls.x.lo",
+                           repr(x_lo - 0.01))
+        res["monitor"] = tool("hrc.param", "set", "--run", str(out), "--identity", "monitor", "safety_walls",
+                              "limits.speed", "0.1")
+        res["forged"] = tool("hrc.param", "set", "--run", str(out), "--zenoh",
+                             str(forged_config(out, info["endpoint"])), "safety_walls", "limits.speed", "0.1")
         res["persist"] = run("hrc.param", "set", "--run", str(out), "--persist", "safety_walls",
-                             "limits.speed", "0.1", timeout=150)
-        res["list"] = run("hrc", "param", "list", "--run", str(out), "safety_walls", timeout=150)
-        res["monitor_view"] = run("hrc", "monitor", "--run", str(out), "--once", "--json", "--window", "2",
-                                  timeout=150)
+                             "limits.speed", "0.1", timeout=150)  # refused before any link
+        res["list"] = tool("hrc", "param", "list", "--run", str(out), "safety_walls")
+        res["monitor_view"] = tool("hrc", "monitor", "--run", str(out), "--once", "--json", "--window", "2")
         t_end = time.monotonic() + 10
         while len(client.got) < 2 and time.monotonic() < t_end:
             time.sleep(0.2)
@@ -159,11 +201,13 @@ def test_supervisor_limits_change_only_at_rest_by_the_operator_and_show_everywhe
     why = json.dumps(shown_res, indent=1, default=str) + stderr[-2000:]
     assert up.returncode in (0, 128 + signal.SIGTERM), why
     # during the drag: refused, the robot moving
-    assert res["moving"][0] == "2" and "moving" in res["moving"][1], why  # type: ignore[index]
+    v, answer = res["moving"]  # type: ignore[misc]
+    assert answer["ok"] is False and "moving" in answer["detail"], why
+    assert v > 0.02
     # at rest: the same request accepted (before it, only refusals for motion)
     tries = res["tries"]
     assert tries and tries[-1][0] == 0, why  # type: ignore[index]
-    assert all("rest" in t[1] or "mov" in t[1] for t in tries[:-1]), why  # type: ignore[union-attr]
+    assert all("rest" in t[1] or "mov" in t[1] or "no answer" in t[1] for t in tries[:-1]), why  # type: ignore[union-attr]
     outside, wall = res["outside"], res["wall"]
     assert outside.returncode == 2 and "outside the new inner walls" in outside.stderr, why  # type: ignore[union-attr]
     assert wall.returncode == 0, why  # type: ignore[union-attr]

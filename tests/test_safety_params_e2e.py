@@ -49,6 +49,17 @@ def param(endpoint: str, cell: str, *args: str) -> tuple[int, str]:
     return res.returncode, res.stdout + res.stderr
 
 
+def param_at_rest(endpoint: str, cell: str, *args: str) -> tuple[int, str]:
+    """The same, asked again while the refusal is a late robot state (the rest watch is right to refuse
+    then, and a loaded 2-core machine delays the stand-in's states past 12 ms now and then)."""
+    for _ in range(10):
+        rc, text = param(endpoint, cell, *args)
+        if "stale" not in text and "old (more than" not in text:
+            break
+        time.sleep(0.6)
+    return rc, text
+
+
 def test_limits_and_walls_change_only_at_rest_and_with_the_robot_inside(
         tmp_path: Path, zenoh_hub: zenoh.Session, zenoh_endpoint: str, cell: str) -> None:
     keys = Keys(cell)
@@ -87,7 +98,7 @@ def test_limits_and_walls_change_only_at_rest_and_with_the_robot_inside(
         robot.start()
         new_hi = (X0_MM + NEW_INNER_MM) / 1000.0
         time.sleep(1.5)  # still: more than the rest window of states
-        out["at_rest"] = param(zenoh_endpoint, cell, "set", "walls.x.hi", repr(new_hi))
+        out["at_rest"] = param_at_rest(zenoh_endpoint, cell, "set", "walls.x.hi", repr(new_hi))
         ctl.phase = "sway"
         time.sleep(0.5)
         out["moving"] = param(zenoh_endpoint, cell, "set", "walls.x.lo", repr((X0_MM - 200.0) / 1000.0))
@@ -96,7 +107,8 @@ def test_limits_and_walls_change_only_at_rest_and_with_the_robot_inside(
         ctl.phase = "rest"
         time.sleep(1.5)
         x_rest = x[0]
-        out["outside"] = param(zenoh_endpoint, cell, "set", "walls.x.hi", repr((X0_MM + 50.0) / 1000.0))
+        narrow = repr((X0_MM + 50.0) / 1000.0)
+        out["outside"] = param_at_rest(zenoh_endpoint, cell, "set", "walls.x.hi", narrow)
         out["bounds"] = param(zenoh_endpoint, cell, "set", "limits.speed", "5")
         out["get"] = param(zenoh_endpoint, cell, "get", "walls.x.hi")
         kuka.stop()  # the robot leaves RSI: no more states

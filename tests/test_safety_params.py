@@ -183,6 +183,17 @@ def test_a_short_history_is_not_rest() -> None:
     assert "watched for" in w.why_not(state(), 2 * MS, now, ZERO6)
 
 
+def test_a_stalled_heartbeat_is_not_rest() -> None:
+    w = params.RestWatch(TS, 0.012)
+    now = 0
+    for k in range(40):
+        now += (300 if k == 30 else 20) * MS  # one 0.3 s stall among 20 ms beats
+        w.observe(state(), 2 * MS, now)
+    assert "stalled heartbeat" in w.why_not(state(), 2 * MS, now, ZERO6)
+    w, now = watched(STILL)
+    assert "stalled heartbeat" in w.why_not(state(), 2 * MS, now + 200 * MS, ZERO6)  # none since
+
+
 def test_a_heartbeat_too_slow_to_watch_the_window_is_not_rest() -> None:
     w, now = watched([(state(), 2)] * 6, beat_ms=200)  # 5 Hz: 3 looks in 0.5 s
     assert "heartbeat_hz too low" in w.why_not(state(), 2 * MS, now, ZERO6)

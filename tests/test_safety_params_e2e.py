@@ -54,7 +54,7 @@ def param_at_rest(endpoint: str, cell: str, *args: str) -> tuple[int, str]:
     then, and a loaded 2-core machine delays the stand-in's states past 12 ms now and then)."""
     for _ in range(10):
         rc, text = param(endpoint, cell, *args)
-        if "stale" not in text and "old (more than" not in text:
+        if not any(w in text for w in ("stale", "old (more than", "stalled heartbeat")):
             break
         time.sleep(0.6)
     return rc, text

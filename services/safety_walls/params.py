@@ -19,6 +19,7 @@ inside stays inside.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from typing import Any
@@ -39,6 +40,8 @@ REST_WINDOW_S = 0.5
 """s of robot states, all fresh and all still, before the robot counts as at rest."""
 REST_MIN_SAMPLES = 5
 """Heartbeats within the window at least (25 at the default 50 Hz): a slower heartbeat cannot know rest."""
+REST_MAX_GAP_S = 0.1
+"""s between two looks at most: a heartbeat stalled longer could have missed a motion and its end."""
 REST_SPEED_MPS = 0.001
 """m/s: a commanded step (robot_gw's last_step) or the measured motion over the window slower than
 this counts as still (1 mm/s; a step of 4 um at 4 ms)."""
@@ -188,7 +191,8 @@ class RestWatch:
     the supervisor's state_timeout), robot_gw's commanded step in each was still (REST_SPEED_MPS),
     the measured pose and robot_gw's commanded sum moved less than the window at that speed allows,
     and, at the request, the newest state is fresh and still and the last approved step is still.
-    Anything missing (no state yet, a gap, a stale state, a short history) is not rest.
+    Anything missing (no state yet, a gap between looks over REST_MAX_GAP_S, a stale state, a short
+    history) is not rest.
     """
 
     def __init__(self, cycle_s: float, state_timeout_s: float, window_s: float = REST_WINDOW_S) -> None:
@@ -229,6 +233,11 @@ class RestWatch:
         if len(window) < REST_MIN_SAMPLES:
             return (f"only {len(window)} looks at the robot state within the last "
                     f"{self.window_ns / NS_PER_S:g} s (heartbeat_hz too low): not known to be at rest")
+        looks = [s[0] for s in self.samples] + [now_ns]
+        gap = max(b - a for a, b in itertools.pairwise(looks))
+        if gap > REST_MAX_GAP_S * NS_PER_S:
+            return (f"no look at the robot state for {gap / NS_PER_S:.2f} s within the last "
+                    f"{self.window_ns / NS_PER_S:g} s (a stalled heartbeat): not known to be at rest")
         if not all(s[1] for s in window):
             return (f"a robot state was stale within the last {self.window_ns / NS_PER_S:g} s: the robot "
                     "is not known to be at rest")

@@ -16,7 +16,7 @@ import foxglove.messages as fm
 import jsonschema
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from common.messages import Keys, MotionCommand, ParamChange, RobotState, SafetyStatus, Wrench, Zone, encode
@@ -70,6 +70,7 @@ def test_quaternion_is_the_rotation_of_kuka_abc(a: float, b: float, c: float) ->
 
 
 @given(st.tuples(*[st.floats(-10, 10, allow_nan=False)] * 3).filter(lambda v: sum(x * x for x in v) > 1e-6))
+@example((-1.0, 0.0, 1.6467990441394893e-160))  # y^2 + z^2 underflowed: a quaternion 1.5e-5 off unit
 def test_arrow_orientation_takes_x_onto_the_vector(v: tuple[float, float, float]) -> None:
     r = matrix_of_quaternion(scene.quaternion_x_to(v))
     assert np.allclose(r @ [1, 0, 0], np.asarray(v) / np.linalg.norm(v), atol=1e-9)

@@ -123,7 +123,7 @@ def quaternion_x_to(v: Sequence[float]) -> tuple[float, float, float, float]:
     # when u is nearly opposite to x (1 + x itself would cancel)
     s2 = y * y + z * z
     qw = 1.0 + x if x >= 0.0 else s2 / (1.0 - x)
-    m = math.sqrt(s2 + qw * qw)
+    m = math.hypot(y, z, qw)  # scaled: y^2 + z^2 can underflow (z = 1.6e-160 lost 1.5e-5 of the norm)
     if m == 0.0:  # exactly opposite: half a turn about z
         return (0.0, 0.0, 1.0, 0.0)
     return (0.0, -z / m, y / m, qw / m)

@@ -16,10 +16,10 @@ import foxglove.messages as fm
 import jsonschema
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
-from common.messages import Keys, MotionCommand, RobotState, SafetyStatus, Wrench, Zone, encode
+from common.messages import Keys, MotionCommand, ParamChange, RobotState, SafetyStatus, Wrench, Zone, encode
 from core.frames import abc_to_matrix
 from services.recorder import scene
 from services.recorder.config import RecorderConfig
@@ -70,6 +70,7 @@ def test_quaternion_is_the_rotation_of_kuka_abc(a: float, b: float, c: float) ->
 
 
 @given(st.tuples(*[st.floats(-10, 10, allow_nan=False)] * 3).filter(lambda v: sum(x * x for x in v) > 1e-6))
+@example((-1.0, 0.0, 1.6467990441394893e-160))  # y^2 + z^2 underflowed: a quaternion 1.5e-5 off unit
 def test_arrow_orientation_takes_x_onto_the_vector(v: tuple[float, float, float]) -> None:
     r = matrix_of_quaternion(scene.quaternion_x_to(v))
     assert np.allclose(r @ [1, 0, 0], np.asarray(v) / np.linalg.norm(v), atol=1e-9)
@@ -226,3 +227,57 @@ def test_foxglove_off_records_only_the_cells_messages(tmp_path: Path) -> None:
     w.close()
     assert [t for t, _, _, _ in assert_valid_mcap(Path(w.stats.files[0]))] == [KEYS.robot_state]
     json.dumps(FOXGLOVE_SCHEMAS)  # plain JSON, as stored in the file
+
+
+def test_a_wall_change_is_logged_and_redrawn_where_the_supervisor_now_enforces_it(tmp_path: Path) -> None:
+    """Through the recording writer (the live view's transcoder): a supervisor's ParamChange gives a
+    foxglove.Log line naming who, what, old and new, and the next walls update has the new wall; a
+    change that is no valid wall change of these walls is logged as such and draws nothing new."""
+    params, _ = scene.load_scene(SUPERVISOR_CONFIG)
+    assert params.walls is not None
+    old = params.walls.position[2]
+    w = RecordingWriter(RecorderConfig(output_dir=str(tmp_path)), KEYS.cell, scene=params)
+    t0 = 1_700_000_000_000_000_000
+    pose = (1.2, 0.0, 1.2, 0.0, 0.0, math.pi)
+    w.write(KEYS.robot_state, encode(RobotState(seq=1, stamp_ns=t0, ipoc=4, pose=pose)), t0)
+    for i, (name, new) in enumerate((("walls.z.margin", old.margin / 2), ("walls.z.hi", old.lo - 1.0)), 1):
+        ns = t0 + i * 10_000_000
+        change = ParamChange(name=name, old=getattr(old, name.rsplit(".", 1)[1]), new=new, stamp_ns=ns,
+                             blend_s=0.0, by="operator", service="safety_walls")
+        w.write(KEYS.safety_param_change, encode(change), ns)
+        w.write(KEYS.robot_state, encode(RobotState(seq=1 + i, stamp_ns=ns + 1, ipoc=4, pose=pose)), ns + 1)
+    w.close()
+    got = assert_valid_mcap(Path(w.stats.files[0]))
+    logs = [obj for topic, schema, obj, _ in got if topic == f"{KEYS.prefix}/{scene.PARAMETERS}"]
+    assert [schema for topic, schema, _, _ in got if topic.endswith(scene.PARAMETERS)] == ["foxglove.Log"] * 2
+    assert "safety_walls walls.z.margin:" in logs[0]["message"] and "by operator" in logs[0]["message"]
+    assert "not drawn" in logs[1]["message"]
+    walls = [obj for topic, _, obj, _ in got if topic == f"{KEYS.prefix}/foxglove/walls"]
+    outer = next(e for e in walls[-1]["entities"] if e["id"] == "walls/outer")["cubes"][0]["size"]["z"]
+    assert outer == pytest.approx(old.hi - old.lo + old.margin)  # 2 x the halved margin
+    first = next(e for e in walls[0]["entities"] if e["id"] == "walls/outer")["cubes"][0]["size"]["z"]
+    assert first == pytest.approx(old.hi - old.lo + 2 * old.margin)
+
+
+def test_a_restarted_supervisor_puts_the_drawn_walls_back_to_the_cell_specs() -> None:
+    """A live wall change lasts only as long as the supervisor run that accepted it: the heartbeat of
+    a new epoch (a restart reads the cell spec again) draws the cell spec's walls again."""
+    params, _ = scene.load_scene(SUPERVISOR_CONFIG)
+    assert params.walls is not None
+    d = scene.SceneDeriver(params)
+    pose = (1.2, 0.0, 1.2, 0.0, 0.0, math.pi)
+
+    def outer_z(ns: int) -> float:
+        out = d.on(RobotState(seq=1, stamp_ns=ns, ipoc=4, pose=pose))
+        (walls,) = [r for r in out if r.channel == scene.WALLS]  # redrawn now, not a second later
+        return next(e for e in walls.message["entities"] if e["id"] == "walls/outer")["cubes"][0]["size"]["z"]
+
+    z = params.walls.position[2]
+    spec = z.hi - z.lo + 2 * z.margin
+    d.on(SafetyStatus(seq=1, stamp_ns=1, ok=True, latched=False, epoch=11))
+    d.on(ParamChange(name="walls.z.margin", old=z.margin, new=z.margin / 2, stamp_ns=2, blend_s=0.0,
+                     service="safety_walls"))
+    assert outer_z(3) == pytest.approx(spec - z.margin)
+    d.on(SafetyStatus(seq=2, stamp_ns=4, ok=True, latched=False, epoch=11))  # the same run: kept
+    d.on(SafetyStatus(seq=1, stamp_ns=5, ok=True, latched=False, epoch=12))  # restarted
+    assert outer_z(6) == pytest.approx(spec)

@@ -22,15 +22,20 @@ import msgspec
 import numpy as np
 
 from common.config import ConfigError, load
-from common.messages import MotionCommand, RobotState, SafetyStatus, Vec3, Wrench, Zone
+from common.messages import MotionCommand, ParamChange, RobotState, SafetyStatus, Vec3, Wrench, Zone
 from core.frames import abc_to_matrix
 from core.payload import PayloadParams, external_wrench
 from core.units import NS_PER_S
 from core.walls import WallParams
+from services.safety_walls.params import ParamError, walls_with_value  # pure: the supervisor's own rule
 
 WORLD, BASE, FLANGE, TOOL = "world", "base", "flange", "tool"
 TF, WALLS, SCENE = "foxglove/tf", "foxglove/walls", "foxglove/scene"
+PARAMETERS = "foxglove/parameters"  # each live parameter change as a foxglove.Log line
 """Derived channels, relative to the cell prefix."""
+LOG_SCHEMA = "foxglove.Log"
+LOG_WARNING = 3  # foxglove.LogLevel: a change of a safety limit is worth noticing
+SAFETY_WALLS = "safety_walls"
 TF_SCHEMA, SCENE_SCHEMA = "foxglove.FrameTransforms", "foxglove.SceneUpdate"
 
 SCENE_PERIOD_S = 0.05  # payload and arrows at 20 Hz: the panel's eye needs no more
@@ -118,7 +123,7 @@ def quaternion_x_to(v: Sequence[float]) -> tuple[float, float, float, float]:
     # when u is nearly opposite to x (1 + x itself would cancel)
     s2 = y * y + z * z
     qw = 1.0 + x if x >= 0.0 else s2 / (1.0 - x)
-    m = math.sqrt(s2 + qw * qw)
+    m = math.hypot(y, z, qw)  # scaled: y^2 + z^2 can underflow (z = 1.6e-160 lost 1.5e-5 of the norm)
     if m == 0.0:  # exactly opposite: half a turn about z
         return (0.0, 0.0, 1.0, 0.0)
     return (0.0, -z / m, y / m, qw / m)
@@ -211,6 +216,8 @@ class SceneDeriver:
         self._beyond = False
         self._last_scene: int | None = None
         self._last_walls: int | None = None
+        self._spec_walls = params.walls  # where a restarted supervisor puts the walls back
+        self._supervisor_epoch = 0  # the supervisor run whose live wall changes are drawn
 
     def reset(self) -> None:
         """Forget when the walls went out (a new file must carry them from its start)."""
@@ -227,6 +234,11 @@ class SceneDeriver:
             self._velocity = (msg.velocity[0], msg.velocity[1], msg.velocity[2])
             return []
         if isinstance(msg, SafetyStatus):
+            if msg.epoch != self._supervisor_epoch:  # a new supervisor run: the cell spec's walls again
+                if self._supervisor_epoch and self.params.walls != self._spec_walls:
+                    self.params = msgspec.structs.replace(self.params, walls=self._spec_walls)
+                    self._last_walls = None
+                self._supervisor_epoch = msg.epoch
             beyond = any(z == Zone.BEYOND for z in msg.zones[0:3])
             if beyond != self._beyond:
                 self._beyond = beyond
@@ -234,7 +246,30 @@ class SceneDeriver:
             return []
         if isinstance(msg, RobotState):
             return self._on_state(msg)
+        if isinstance(msg, ParamChange):
+            return self._on_param(msg)
         return []
+
+    def _on_param(self, msg: ParamChange) -> list[Derived]:
+        """A live change as a log line (who, what, old, new); a wall change also redraws the walls
+        as the supervisor now enforces them (the cell spec's walls are only where they started; a
+        heartbeat of a new supervisor run, which reads the cell spec again, puts them back)."""
+        how = f"blended over {msg.blend_s:g} s" if msg.blend_s else "at once"
+        line = (f"{msg.service} {msg.name}: {msg.old:.10g} -> {msg.new:.10g} by {msg.by or 'unnamed'} "
+                f"({how})")
+        stamp = msg.stamp_ns
+        log = {"timestamp": {"sec": stamp // NS_PER_S, "nsec": stamp % NS_PER_S}, "level": LOG_WARNING,
+               "message": line, "name": msg.service, "file": "", "line": 0}
+        walls = self.params.walls
+        if msg.service == SAFETY_WALLS and msg.name.startswith("walls.") and walls is not None:
+            try:
+                new = walls_with_value(walls, msg.name, msg.new)
+            except ParamError:
+                log["message"] = line + " (not drawn: not a valid wall change of these walls)"
+            else:
+                self.params = msgspec.structs.replace(self.params, walls=new)
+                self._last_walls = None  # redrawn with the next robot state
+        return [Derived(PARAMETERS, LOG_SCHEMA, log, stamp)]
 
     def _on_state(self, s: RobotState) -> list[Derived]:
         ns = s.stamp_ns

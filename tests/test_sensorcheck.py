@@ -118,7 +118,8 @@ FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
 @given(st.lists(FLOATS, min_size=6, max_size=6), st.lists(FLOATS, min_size=6, max_size=6),
        st.floats(0.0, 10.0))
-def test_close_is_the_per_value_test_and_a_nan_is_never_close(a: list[float], b: list[float], tol: float) -> None:
+def test_close_is_the_per_value_test_and_a_nan_is_never_close(a: list[float], b: list[float],
+                                                              tol: float) -> None:
     live = Liveness(0.05, tol)
     per_value = all(abs(x - y) <= tol for x, y in zip(a, b, strict=True))
     assert live._close(tuple(a), tuple(b)) == per_value

@@ -25,6 +25,10 @@ START_FLOOR_S = 180.0
 def _fake_up(run_dir: Path, started: float) -> subprocess.Popen:
     """A live process that is, by its command line, an ``hrc up``; its run.json in ``run_dir``."""
     p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)", "hrc", "up"])
+    cmdline = Path(f"/proc/{p.pid}/cmdline")
+    deadline = time.monotonic() + 30  # until the child has exec'ed (before, it shows pytest's command line)
+    while b"hrc\0up" not in cmdline.read_bytes() and time.monotonic() < deadline:
+        time.sleep(0.01)
     run_dir.mkdir(parents=True)
     (run_dir / "run.json").write_text(json.dumps({"pid": p.pid, "cell": run_dir.name, "zenoh": "z.json5",
                                                   "endpoint": "tls/127.0.0.1:1", "started_unix": started}))

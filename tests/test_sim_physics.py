@@ -162,6 +162,11 @@ def wrong_order(abc_: tuple) -> np.ndarray:
     return Rotation.from_euler("zyx", list(abc_)).as_matrix()
 
 
+def wrong_order9(a: float, b: float, c: float) -> tuple[float, ...]:
+    """wrong_order as the nine floats the controller's per-cycle code uses (core.frames.abc9)."""
+    return tuple(float(v) for v in wrong_order((a, b, c)).ravel())
+
+
 def transposed(abc_: tuple) -> np.ndarray:
     """Another: the base-to-tool matrix where the tool-to-base one belongs."""
     return abc_to_matrix(abc_).T
@@ -226,7 +231,7 @@ def test_in_a_closed_loop_the_part_rests_where_it_was_released() -> None:
 def test_in_a_closed_loop_a_wrong_frame_shows_as_drift(fault: str, monkeypatch: pytest.MonkeyPatch) -> None:
     config, mount = RIGHT, cell.SIM_MOUNT_ABC
     if fault == "wrong rotation order":
-        monkeypatch.setattr(pipeline, "abc_to_matrix", wrong_order)  # the controller's code is wrong
+        monkeypatch.setattr(pipeline, "abc9", wrong_order9)  # the controller's code is wrong
     elif fault == "centre of mass on the wrong side":
         wrong = PayloadParams(mass=SIM.mass, com=(0.0, 0.0, -SIM.com[2]))
         config = ControllerConfig(cell=CellSpec(payload=wrong))

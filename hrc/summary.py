@@ -223,6 +223,16 @@ def _reasons(d: dict[str, int]) -> str:
 
 def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
     """Every rule of the module's table that fires, in the table's order."""
+    out = [*_process_problems(facts), *_robot_problems(facts, fig), *_timing_problems(fig),
+           *_motion_problems(fig), *_hold_problems(fig, latches), *_heartbeat_problems(facts),
+           *_recording_problems(facts), *_controller_problems(facts)]
+    if facts.ran_s is None:
+        return out  # the robot never started: the rules below judge what happened after RSI_ON
+    return out + _after_rsi_on_problems(facts, fig)
+
+
+def _process_problems(facts: RunFacts) -> list[Problem]:
+    """The services' own ends: no health answer, a last error, a refused start, crashes, restarts."""
     out: list[Problem] = []
     add = out.append
     for s in SERVICES:
@@ -249,6 +259,13 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
         if extra > 0:
             drilled = " besides the kill -9 drill's" if s in facts.killed else ""
             add(Problem("restart", f"{s} was restarted {extra} time(s){drilled}"))
+    return out
+
+
+def _robot_problems(facts: RunFacts, fig: dict) -> list[Problem]:
+    """Whether the robot ran its cycles: an RSI timeout, no stand-in report, no cycle, an early stop."""
+    out: list[Problem] = []
+    add = out.append
     if fig["rsi_timeouts"]:
         error = facts.sim_report.get("kuka", {}).get("error", "")
         add(Problem("rsi_timeout", f"robot stopped with RSI timeout: {error}"))
@@ -262,22 +279,41 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
     if not facts.sim and cycles and silent is not None and silent > ROBOT_SILENT_MAX_S:
         add(Problem("rsi_stopped", f"the robot stopped sending {silent:.1f} s before the run ended (RSI_OFF, "
                                    "or an RSI timeout or stop on the controller: read its message log)"))
+    return out
+
+
+def _timing_problems(fig: dict) -> list[Problem]:
+    """The cycle's timing: each cycle carried its own fresh approved command, no reply came late."""
+    out: list[Problem] = []
     ratio = fig["on_time_ratio"]
     if ratio is not None and ratio < ON_TIME_MIN:
-        add(Problem(TIMING, f"on-time ratio {100 * ratio:.2f} % is below {100 * ON_TIME_MIN:.1f} %: "
-                            f"{fig['replied_packets'] - round(ratio * fig['replied_packets'])} cycles "
-                            "did not carry their own approved command"))
+        out.append(Problem(TIMING, f"on-time ratio {100 * ratio:.2f} % is below {100 * ON_TIME_MIN:.1f} %: "
+                                   f"{fig['replied_packets'] - round(ratio * fig['replied_packets'])} cycles "
+                                   "did not carry their own approved command"))
     fresh = fig.get("fresh_ratio")
     if fresh is not None and fresh < FRESH_MIN:
-        add(Problem(TIMING, f"fresh-command ratio {100 * fresh:.2f} % is below {100 * FRESH_MIN:.1f} %"))
+        out.append(Problem(TIMING, f"fresh-command ratio {100 * fresh:.2f} % is below "
+                                   f"{100 * FRESH_MIN:.1f} %"))
     if fig["late_replies"]:
-        add(Problem(TIMING, f"the robot saw {fig['late_replies']} late replies"))
+        out.append(Problem(TIMING, f"the robot saw {fig['late_replies']} late replies"))
+    return out
+
+
+def _motion_problems(fig: dict) -> list[Problem]:
+    """What the robot was commanded to do: no stall inside a motion, no step change above a_max."""
+    out: list[Problem] = []
     if fig.get("stalls"):
-        add(Problem("motion", f"{fig['stalls']} stall(s): a zero step between two moving cycles"))
+        out.append(Problem("motion", f"{fig['stalls']} stall(s): a zero step between two moving cycles"))
     if fig.get("accel_over_limit"):
-        add(Problem("motion", f"{fig['accel_over_limit']} commanded step change(s) above a_max "
-                              f"(largest {fig.get('max_commanded_accel_mps2')} m/s^2)"))
-    held = fig["holds"]
+        out.append(Problem("motion", f"{fig['accel_over_limit']} commanded step change(s) above a_max "
+                                     f"(largest {fig.get('max_commanded_accel_mps2')} m/s^2)"))
+    return out
+
+
+def _hold_problems(fig: dict, latches: int) -> list[Problem]:
+    """How often the robot was held: by robot_gw, by the supervisor's vetoes, by its latched stops."""
+    out: list[Problem] = []
+    cycles, held = fig["cycles"], fig["holds"]
     if cycles and held > HOLD_SHARE_MAX * cycles:
         reasons = fig["hold_reasons"]
         kind = TIMING if set(reasons) <= set(TIMING_HOLDS) else "hold"
@@ -285,34 +321,55 @@ def problems(facts: RunFacts, fig: dict, latches: int = 0) -> list[Problem]:
         # on with the last one): what may have led to the holds, not a count of holds each
         why = (f"; over the run robot_gw counted {_reasons(reasons)}, cycles that could lead to a hold"
                if reasons else "; no reason counted")
-        add(Problem(kind, f"robot_gw held the robot (no correction) in {_share(held, cycles)}{why}"))
+        out.append(Problem(kind, f"robot_gw held the robot (no correction) in {_share(held, cycles)}{why}"))
     vetoes = fig["safety"]["veto_reasons"]
     vetoed = sum(vetoes.values())
     if cycles and vetoed > HOLD_SHARE_MAX * cycles:
         kind = TIMING if set(vetoes) <= set(TIMING_VETOES) else "hold"
-        add(Problem(kind, f"the supervisor held the robot in {_share(vetoed, cycles)} ({_reasons(vetoes)})"))
+        out.append(Problem(kind, f"the supervisor held the robot in {_share(vetoed, cycles)} "
+                                 f"({_reasons(vetoes)})"))
     if latches:
-        add(Problem("hold", f"the supervisor latched a stop {latches} time(s)"))
-    gaps = facts.heartbeat_gaps
-    own = [g["stamp_gap_s"] for g in gaps if g.get("stamp_gap_s", 0.0) > HEARTBEAT_GAP_S]
-    if own:
-        add(Problem(TIMING, f"{len(own)} gap(s) in the supervisor's heartbeat (by its own stamps: it "
+        out.append(Problem("hold", f"the supervisor latched a stop {latches} time(s)"))
+    return out
+
+
+def _heartbeat_problems(facts: RunFacts) -> list[Problem]:
+    """Gaps in the supervisor's heartbeat by its own stamps: times it published nothing."""
+    own = [g["stamp_gap_s"] for g in facts.heartbeat_gaps if g.get("stamp_gap_s", 0.0) > HEARTBEAT_GAP_S]
+    if not own:
+        return []
+    return [Problem(TIMING, f"{len(own)} gap(s) in the supervisor's heartbeat (by its own stamps: it "
                             f"published nothing) longer than {1000 * HEARTBEAT_GAP_S:.0f} ms (longest "
-                            f"{1000 * max(own):.0f} ms)"))
+                            f"{1000 * max(own):.0f} ms)")]
+
+
+def _recording_problems(facts: RunFacts) -> list[Problem]:
+    """What the recorder failed to keep: failed writes, samples neither live nor from history."""
+    out: list[Problem] = []
     rec = _counters(facts.health.get("recorder"))
     if rec.get("file_write_errors"):
-        add(Problem("recording", f"the recorder could not write: {rec['file_write_errors']} failed write(s), "
-                                 f"{rec.get('lost', 0)} records not recorded (each file is kept up to its "
-                                 "last whole chunk)"))
+        out.append(Problem("recording", f"the recorder could not write: {rec['file_write_errors']} failed "
+                                        f"write(s), {rec.get('lost', 0)} records not recorded (each file is "
+                                        "kept up to its last whole chunk)"))
     if rec.get("missed"):
-        add(Problem("recording", f"the recorder missed {rec['missed']} samples (neither live nor from the "
-                                 "publishers' history)"))
+        out.append(Problem("recording", f"the recorder missed {rec['missed']} samples (neither live nor from "
+                                        "the publishers' history)"))
+    return out
+
+
+def _controller_problems(facts: RunFacts) -> list[Problem]:
+    """A non-finite force that reached the admittance model: the shell should have filtered it."""
     nonfinite = _counters(facts.health.get("controller")).get("nonfinite_forces", 0)
-    if nonfinite > 0:  # the shell filters them out before the model: one that got through is a defect
-        add(Problem("error", f"controller: its admittance model was handed {nonfinite} non-finite force "
-                             "component(s), each held at 0"))
-    if facts.ran_s is None:
-        return out  # the robot never started: the rules below judge what happened after RSI_ON
+    if nonfinite <= 0:
+        return []
+    return [Problem("error", f"controller: its admittance model was handed {nonfinite} non-finite force "
+                             "component(s), each held at 0")]
+
+
+def _after_rsi_on_problems(facts: RunFacts, fig: dict) -> list[Problem]:
+    """What happened after RSI_ON: sensor silences and losses, drift at rest, malformed input."""
+    out: list[Problem] = []
+    add = out.append
     sensor = fig["sensor"]
     if sensor is not None:
         if sensor["silences"] or sensor["restarts"]:

@@ -45,6 +45,7 @@ import sys
 import threading
 import time
 import uuid
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -519,53 +520,9 @@ def recorder_figures(rec: dict, summary: dict, run_dir: Path) -> dict:
 
 def analyse(raw: dict, summary: dict, rec: dict, relay: dict | None, run_dir: Path) -> dict:
     """Every figure of the benchmark from the run's pieces."""
-    state, command, approved = rec["state"], rec["command"], rec["approved"]
-    probe = dict(raw["probe_rows"])
-    ipocs = np.asarray(sorted(state), dtype=np.int64)
-    n = len(ipocs)
-    recv = np.array([state[i][0] for i in ipocs], dtype=np.int64)
-    s_st = np.array([state[i][1] for i in ipocs], dtype=np.int64)
-    c_st = np.array([command.get(i, (0, 0))[0] for i in ipocs], dtype=np.int64)
-    w_rx = np.array([command.get(i, (0, 0))[1] for i in ipocs], dtype=np.int64)
-    a_st = np.array([approved.get(i, 0) for i in ipocs], dtype=np.int64)
-    p_rx = np.array([probe.get(i, 0) for i in ipocs], dtype=np.int64)
-    have = (c_st > 0) & (a_st > 0)
-    havep = have & (p_rx > 0)
-    budget = WAIT_BUDGET_MS * NS_PER_MS
-    path = p_rx - recv  # packet's kernel arrival -> approved at the probe: what the wait budget bounds
-    late = ~havep | (path > budget)
-    hops = {
-        "wake_and_parse_ms": pct((s_st - recv)[have]),  # robot_gw: kernel arrival -> state published
-        "state_to_command_ms": pct((c_st - s_st)[have]),  # hop 1 + controller (decode, model, encode)
-        "command_to_approved_ms": pct((a_st - c_st)[have]),  # hop 2 + supervisor
-        "approved_to_probe_ms": pct((p_rx - a_st)[havep]),  # hop 3
-        "state_to_approved_ms": pct((a_st - s_st)[have]),
-        "pipeline_round_trip_ms": pct((p_rx - s_st)[havep]),
-        "packet_to_approved_at_probe_ms": pct(path[havep]),
-        "wrench_read_to_approved_at_probe_ms": pct((p_rx - w_rx)[havep & (w_rx > 0)]),
-        "wrench_age_at_packet_ms": pct((recv - w_rx)[have & (w_rx > 0)]),
-    }
-    # which stretch made each late cycle late: the one furthest above its own median
-    culprits: dict[str, int] = {}
-    late_list = []
-    parts = {"wake_and_parse": s_st - recv, "hop1_controller": c_st - s_st, "hop2_supervisor": a_st - c_st,
-             "hop3_back": p_rx - a_st}
-    med = {k: float(np.median(v[havep])) if havep.any() else 0.0 for k, v in parts.items()}
-    t0 = recv[0] if n else 0
-    for k in np.nonzero(late)[0]:
-        if not havep[k]:
-            who = "no command" if c_st[k] == 0 else ("no approved" if a_st[k] == 0 else "probe missed")
-            extra = {}
-        else:
-            excess = {name: float(v[k]) - med[name] for name, v in parts.items()}
-            who = max(excess, key=excess.get)
-            extra = {name: round(float(v[k]) / NS_PER_MS, 3) for name, v in parts.items()}
-        culprits[who] = culprits.get(who, 0) + 1
-        if len(late_list) < 200:
-            late_list.append({"t_s": round((recv[k] - t0) / NS_PER_S, 3), "ipoc": int(ipocs[k]),
-                              "culprit": who,
-                              **extra})
-    recorder = recorder_figures(rec, summary, run_dir)
+    st = CycleStamps.of(rec, dict(raw["probe_rows"]))
+    hops = st.hops()
+    culprits, late_list = st.late_culprits()
     out = {
         "cycles": summary["cycles"],
         "on_time_ratio": summary["on_time_ratio"],
@@ -586,29 +543,122 @@ def analyse(raw: dict, summary: dict, rec: dict, relay: dict | None, run_dir: Pa
         "robot_gw_wakeup_ms": windows(rec["health"], "wakeup"),
         "controller_compute_ms": windows(rec["health"], "compute", "controller"),
         "misses_per_second": misses_per_second(rec["health"]),
-        "stamps": {"cycles_in_recording": int(n), "with_command_and_approved": int(have.sum()),
-                   "seen_by_probe": int(havep.sum()), **hops},
-        "late_at_probe": {"budget_ms": WAIT_BUDGET_MS, "count": int(late.sum()), "culprits": culprits,
+        "stamps": {"cycles_in_recording": len(st.ipocs), "with_command_and_approved": int(st.have.sum()),
+                   "seen_by_probe": int(st.havep.sum()), **hops},
+        "late_at_probe": {"budget_ms": WAIT_BUDGET_MS, "count": int(st.late.sum()), "culprits": culprits,
                           "first_200": late_list},
-        "recorder": recorder,
-        "wrench_stream": wrench_stream(rec["wrench"], int(recv[0]), int(recv[-1])) if n else {},
+        "recorder": recorder_figures(rec, summary, run_dir),
+        "wrench_stream": (wrench_stream(rec["wrench"], int(st.recv[0]), int(st.recv[-1]))
+                          if len(st.ipocs) else {}),
     }
     if raw.get("probe_wrench_seqs"):
         out["wrench_stream"]["missing_at_probe_vs_recording"] = wrench_cross_check(
             raw["probe_wrench_seqs"], rec["wrench"][:, 0])
     if relay:
         out["relay"] = relay
-        rt_p, rt_r = hops["pipeline_round_trip_ms"], relay["round_trip_ms"]
-        st_p, st_r = hops["state_to_approved_ms"], relay["state_to_approved_stamp_ms"]
-
-        def ratio(a: dict, b: dict, q: str) -> float:
-            return round(a[q] / b[q], 2) if b.get(q) else 0.0
-
-        out["ratio"] = {"round_trip_p50": ratio(rt_p, rt_r, "p50"),
-                        "round_trip_p99": ratio(rt_p, rt_r, "p99"),
-                        "state_to_approved_p50": ratio(st_p, st_r, "p50"),
-                        "state_to_approved_p99": ratio(st_p, st_r, "p99")}
+        out["ratio"] = relay_ratio(hops, relay)
     return out
+
+
+@dataclass(frozen=True)
+class CycleStamps:
+    """One cycle's stamps a row, by IPOC: kernel arrival, state, command, wrench read, approved, probe."""
+
+    ipocs: np.ndarray
+    recv: np.ndarray
+    s_st: np.ndarray
+    c_st: np.ndarray
+    w_rx: np.ndarray
+    a_st: np.ndarray
+    p_rx: np.ndarray
+
+    @classmethod
+    def of(cls, rec: dict, probe: dict[int, int]) -> CycleStamps:
+        """The recording's stamps and the probe's, aligned on the recorded states' IPOCs (0: none)."""
+        state, command, approved = rec["state"], rec["command"], rec["approved"]
+        ipocs = np.asarray(sorted(state), dtype=np.int64)
+
+        def col(values: list[int]) -> np.ndarray:
+            return np.array(values, dtype=np.int64)
+
+        return cls(ipocs=ipocs, recv=col([state[i][0] for i in ipocs]),
+                   s_st=col([state[i][1] for i in ipocs]),
+                   c_st=col([command.get(i, (0, 0))[0] for i in ipocs]),
+                   w_rx=col([command.get(i, (0, 0))[1] for i in ipocs]),
+                   a_st=col([approved.get(i, 0) for i in ipocs]), p_rx=col([probe.get(i, 0) for i in ipocs]))
+
+    @property
+    def have(self) -> np.ndarray:
+        """Cycles with both a command and an approval recorded."""
+        return (self.c_st > 0) & (self.a_st > 0)
+
+    @property
+    def havep(self) -> np.ndarray:
+        """Cycles also seen by the probe."""
+        return self.have & (self.p_rx > 0)
+
+    @property
+    def path(self) -> np.ndarray:
+        """Packet's kernel arrival -> approved at the probe: what the wait budget bounds."""
+        return self.p_rx - self.recv
+
+    @property
+    def late(self) -> np.ndarray:
+        """Cycles the probe did not see approved within the wait budget."""
+        return ~self.havep | (self.path > WAIT_BUDGET_MS * NS_PER_MS)
+
+    def hops(self) -> dict[str, dict]:
+        """The percentiles of each stretch of the pipeline, over the cycles that have both its ends."""
+        have, havep, recv, s_st, c_st, w_rx, a_st, p_rx = (self.have, self.havep, self.recv, self.s_st,
+                                                           self.c_st, self.w_rx, self.a_st, self.p_rx)
+        return {
+            "wake_and_parse_ms": pct((s_st - recv)[have]),  # robot_gw: kernel arrival -> state published
+            "state_to_command_ms": pct((c_st - s_st)[have]),  # hop 1 + controller (decode, model, encode)
+            "command_to_approved_ms": pct((a_st - c_st)[have]),  # hop 2 + supervisor
+            "approved_to_probe_ms": pct((p_rx - a_st)[havep]),  # hop 3
+            "state_to_approved_ms": pct((a_st - s_st)[have]),
+            "pipeline_round_trip_ms": pct((p_rx - s_st)[havep]),
+            "packet_to_approved_at_probe_ms": pct(self.path[havep]),
+            "wrench_read_to_approved_at_probe_ms": pct((p_rx - w_rx)[havep & (w_rx > 0)]),
+            "wrench_age_at_packet_ms": pct((recv - w_rx)[have & (w_rx > 0)]),
+        }
+
+    def late_culprits(self) -> tuple[dict[str, int], list[dict]]:
+        """Which stretch made each late cycle late (the one furthest above its median): counts, first 200."""
+        culprits: dict[str, int] = {}
+        late_list: list[dict] = []
+        havep = self.havep
+        parts = {"wake_and_parse": self.s_st - self.recv, "hop1_controller": self.c_st - self.s_st,
+                 "hop2_supervisor": self.a_st - self.c_st, "hop3_back": self.p_rx - self.a_st}
+        med = {k: float(np.median(v[havep])) if havep.any() else 0.0 for k, v in parts.items()}
+        t0 = self.recv[0] if len(self.ipocs) else 0
+        for k in np.nonzero(self.late)[0]:
+            extra: dict[str, float] = {}
+            if not havep[k]:
+                who = "no command" if self.c_st[k] == 0 else ("no approved" if self.a_st[k] == 0
+                                                               else "probe missed")
+            else:
+                excess = {name: float(v[k]) - med[name] for name, v in parts.items()}
+                who = max(excess, key=lambda name: excess[name])
+                extra = {name: round(float(v[k]) / NS_PER_MS, 3) for name, v in parts.items()}
+            culprits[who] = culprits.get(who, 0) + 1
+            if len(late_list) < 200:
+                late_list.append({"t_s": round((self.recv[k] - t0) / NS_PER_S, 3), "ipoc": int(self.ipocs[k]),
+                                  "culprit": who, **extra})
+        return culprits, late_list
+
+
+def relay_ratio(hops: dict[str, dict], relay: dict) -> dict[str, float]:
+    """The pipeline's latencies over the bare relay chain's: what the services add to the transport."""
+    rt_p, rt_r = hops["pipeline_round_trip_ms"], relay["round_trip_ms"]
+    st_p, st_r = hops["state_to_approved_ms"], relay["state_to_approved_stamp_ms"]
+
+    def ratio(a: dict, b: dict, q: str) -> float:
+        return round(a[q] / b[q], 2) if b.get(q) else 0.0
+
+    return {"round_trip_p50": ratio(rt_p, rt_r, "p50"), "round_trip_p99": ratio(rt_p, rt_r, "p99"),
+            "state_to_approved_p50": ratio(st_p, st_r, "p50"),
+            "state_to_approved_p99": ratio(st_p, st_r, "p99")}
 
 
 def pooled(a: dict, b: dict) -> dict:

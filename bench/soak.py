@@ -140,8 +140,8 @@ def load_average() -> str:
         return "unknown"
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the soak, sample, report (stdout and ``<out>/soak.json``)."""
+def parser() -> argparse.ArgumentParser:
+    """The soak's command line: how long, how often to sample, the warm-up, where, which model."""
     ap = argparse.ArgumentParser(prog="python -m bench.soak", description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=300.0, help="seconds of RSI cycling (default 300)")
     ap.add_argument("--every", type=float, default=5.0, help="sampling period, s (default 5)")
@@ -149,53 +149,26 @@ def main(argv: list[str] | None = None) -> int:
                     help="seconds after RSI_ON not counted as growth (default 60)")
     ap.add_argument("--out", type=Path, help="run directory (default out/soak-<time>)")
     ap.add_argument("--model", default="proposed", choices=MODEL_NAMES)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the soak, sample, report (stdout and ``<out>/soak.json``)."""
+    args = parser().parse_args(argv)
     out = (args.out or Path("out") / f"soak-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     out.mkdir(parents=True, exist_ok=True)
     summary_file = out / "summary.json"
     cmd = [sys.executable, "-m", "hrc", "up", "--scenario", "soak", "--duration", str(args.duration),
            "--model", args.model, "--out", str(out / "run"), "--summary", str(summary_file),
            "--no-plot", "--quiet"]
-    env = child_env(source_root())
     load_before = load_average()
     t_wall0 = time.time()
     with (out / "hrc-up.log").open("w") as log:
-        up = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+        up = subprocess.Popen(cmd, env=child_env(source_root()), stdout=log, stderr=subprocess.STDOUT,
                               start_new_session=True)
-    series: dict[str, Series] = {}
-    go = out / "run" / "go"  # hrc up touches it at RSI_ON: time 0 of the soak
-    t_go: float | None = None
-    t0 = time.monotonic()
-    deadline = t0 + args.duration + 120.0 + STOP_GRACE_S  # start-up, run, stop
-    interrupted = False
-
-    def stop(signum: int, frame: object) -> None:
-        nonlocal interrupted
-        interrupted = True
-
-    signal.signal(signal.SIGTERM, stop)
-    signal.signal(signal.SIGINT, stop)
-    try:
-        while up.poll() is None and not interrupted and time.monotonic() < deadline:
-            now = time.monotonic()
-            if t_go is None and go.exists():
-                t_go = now
-            t_rel = now - (t_go if t_go is not None else now)
-            if t_go is not None:
-                procs = [(up.pid, "hrc_up")] + [(p, r) for p in children(up.pid) if (r := role_of(p))]
-                for pid, role in procs:
-                    rss = rss_bytes(pid)
-                    if rss is not None:
-                        series.setdefault(role, Series()).samples.append((round(t_rel, 2), pid, rss))
-            time.sleep(max(0.0, args.every - (time.monotonic() - now)))
-    finally:
-        if up.poll() is None:
-            up.send_signal(signal.SIGTERM)  # hrc up stops the cell in order and writes the summary
-            try:
-                up.wait(STOP_GRACE_S)
-            except subprocess.TimeoutExpired:
-                os.killpg(up.pid, signal.SIGKILL)
-                up.wait()
+    # hrc up touches the go file at RSI_ON: time 0 of the soak
+    deadline = time.monotonic() + args.duration + 120.0 + STOP_GRACE_S  # start-up, run, stop
+    series, interrupted = sample_memory(up, out / "run" / "go", args.every, deadline)
     load_after = load_average()
     run_summary = json.loads(summary_file.read_text()) if summary_file.exists() else None
     report = {
@@ -216,6 +189,51 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(report, indent=2))
         print(f"soak: no summary from hrc up (see {out / 'hrc-up.log'})", file=sys.stderr)
         return 2
+    met = judge(report, run_summary)
+    (out / "soak.json").write_text(json.dumps(report, indent=2))
+    print_report(report)
+    return 0 if met else 1
+
+
+def sample_memory(up: subprocess.Popen, go: Path, every: float,
+                  deadline: float) -> tuple[dict[str, Series], bool]:
+    """Every process's RSS each ``every`` s from RSI_ON (the go file) until hrc up ends, the deadline or a
+    signal, then stop hrc up; returns the series by role and whether a signal cut the soak short."""
+    series: dict[str, Series] = {}
+    t_go: float | None = None
+    interrupted = False
+
+    def stop(signum: int, frame: object) -> None:
+        nonlocal interrupted
+        interrupted = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    try:
+        while up.poll() is None and not interrupted and time.monotonic() < deadline:
+            now = time.monotonic()
+            if t_go is None and go.exists():
+                t_go = now
+            if t_go is not None:
+                procs = [(up.pid, "hrc_up")] + [(p, r) for p in children(up.pid) if (r := role_of(p))]
+                for pid, role in procs:
+                    rss = rss_bytes(pid)
+                    if rss is not None:
+                        series.setdefault(role, Series()).samples.append((round(now - t_go, 2), pid, rss))
+            time.sleep(max(0.0, every - (time.monotonic() - now)))
+    finally:
+        if up.poll() is None:
+            up.send_signal(signal.SIGTERM)  # hrc up stops the cell in order and writes the summary
+            try:
+                up.wait(STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                os.killpg(up.pid, signal.SIGKILL)
+                up.wait()
+    return series, interrupted
+
+
+def judge(report: dict, run_summary: dict) -> bool:
+    """Add the run's figures and the goals to the report; True: every goal met."""
     report.update({
         "cycles": run_summary.get("cycles"), "on_time_ratio": run_summary.get("on_time_ratio"),
         "rsi_timeouts": run_summary.get("rsi_timeouts"), "late_replies": run_summary.get("late_replies"),
@@ -223,12 +241,9 @@ def main(argv: list[str] | None = None) -> int:
     })
     slopes = {r: m["slope_mb_per_h"] for r, m in report["memory"].items()}
     over = {r: s for r, s in slopes.items() if s is None or s >= GOAL_MB_PER_H}
-    met = not over and report["rsi_timeouts"] == 0 and not report["problems"]
     report["goals"] = {"memory_under_1_mb_per_h": not over, "over": over,
                        "zero_timeouts": report["rsi_timeouts"] == 0, "zero_problems": not report["problems"]}
-    (out / "soak.json").write_text(json.dumps(report, indent=2))
-    print_report(report)
-    return 0 if met else 1
+    return not over and report["rsi_timeouts"] == 0 and not report["problems"]
 
 
 def print_report(r: dict) -> None:

@@ -385,8 +385,8 @@ def _payload_arg(text: str) -> Load:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the simulated cell hardware for one scenario."""
+def parser() -> argparse.ArgumentParser:
+    """The stand-in cell's command line: addresses, the scenario, its faults and its payload."""
     ap = argparse.ArgumentParser(prog="python -m sim.cell", description=__doc__.splitlines()[0])
     ap.add_argument("--gateway", default="127.0.0.1:49152", metavar="HOST:PORT",
                     help="robot_gw's RSI address")
@@ -419,7 +419,19 @@ def main(argv: list[str] | None = None) -> int:
                     help="IPOC units per cycle (default: the cycle in ms)")
     ap.add_argument("--payload", type=_payload_arg, default=SIM_PAYLOAD, metavar="MASS,CX,CY,CZ",
                     help="the load the stand-in carries (kg; m, sensor frame); default: the spec's")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _wait_for(go_file: Path, stopper: Stopper) -> bool:
+    """Wait until the go file exists (RSI_ON) or a stop is asked for; True: go on."""
+    while not go_file.exists() and not stopper.stopped:
+        time.sleep(0.02)
+    return not stopper.stopped
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the simulated cell hardware for one scenario."""
+    args = parser().parse_args(argv)
     host, port = args.gateway.rsplit(":", 1)
     stopper = Stopper().install()
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # `kill -USR1 PID`: every stack to stderr
@@ -446,17 +458,13 @@ def main(argv: list[str] | None = None) -> int:
     def rsi_on_again() -> bool:
         """Continuous: after an RSITimeout (robot_gw gone) wait for the go file again (RSI_ON)."""
         print("sim cell: RSITimeout; waiting for RSI_ON again (the go file)", file=sys.stderr, flush=True)
-        while not args.go_file.exists() and not stopper.stopped:
-            time.sleep(0.02)
-        if not stopper.stopped:
-            print("sim cell: RSI_ON again", file=sys.stderr, flush=True)
-        return not stopper.stopped
+        if not _wait_for(args.go_file, stopper):
+            return False
+        print("sim cell: RSI_ON again", file=sys.stderr, flush=True)
+        return True
     try:
         print(f"sim cell: sensor on udp {ati.rdt_port}, http {ati.http_port}", file=sys.stderr, flush=True)
-        if args.go_file is not None:
-            while not args.go_file.exists() and not stopper.stopped:
-                time.sleep(0.02)
-        if stopper.stopped:
+        if not (_wait_for(args.go_file, stopper) if args.go_file is not None else not stopper.stopped):
             return 0
         watcher = threading.Thread(target=lambda: (stopper.wait(), cell.stop()), daemon=True)
         watcher.start()

@@ -396,11 +396,7 @@ class KukaStandIn:
         deadline_ns = int((o.reply_deadline_s or o.cycle_s) * NS_PER_S)
         cycle_ns = int(o.cycle_s * NS_PER_S)
         rep.scheduling = _enter_realtime(o) if o.realtime else "normal scheduling"
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        with contextlib.suppress(OSError):
-            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
-        sock.bind(("0.0.0.0", 0))
-        gw = (socket.gethostbyname(o.gateway[0]), o.gateway[1])
+        sock, gw = self._open()
         lat = LatencyHistogram()  # constant memory over hours (sim/spool.py)
         consecutive = 0
         t0 = time.monotonic_ns()
@@ -425,37 +421,15 @@ class KukaStandIn:
                 self._drain(sock, gw)
                 ipoc = o.ipoc_start + k * step
                 self.ipoc = ipoc
-                pkt = write_rob(
-                    ipoc, self.pose, rsol=self.rsol if o.send_rsol else None,
-                    aipos=o.start_axes if o.send_aipos else None,
-                    # every cycle that had no reply in time: late ones and the ones this stand-in
-                    # skipped while its host stalled it (a real controller never skips: it counts them late)
-                    delay=rep.late + rep.sim_skipped_cycles if o.send_delay else None,
-                    extras=_FIELD_EXTRAS if o.field_extras else (), rng=self._rng,
-                )
-                sent_real = time.time_ns()
-                sent_mono = time.monotonic_ns()
-                with contextlib.suppress(OSError):
-                    sock.sendto(pkt, gw)
-                rep.cycles += 1
+                sent_real, sent_mono = self._send(sock, gw, ipoc)
                 got = self._await_reply(
                     sock, gw, str(ipoc), sent_real, sent_mono + deadline_ns, deadline_ns, lat
                 )
                 if self._stop.is_set() and got is None and rep.stopped_reason not in ("", "stopped"):
                     break  # a reply stopped RSI (malformed, wrong type, Stop=1)
                 if got is None:
-                    rep.late += 1
-                    if len(rep.late_cycles) < 100:
-                        rep.late_cycles.append(k)
-                    if len(rep.late_ipocs) < LATE_IPOCS_KEPT:  # the trace's rows where the robot, not
-                        rep.late_ipocs.append(ipoc)  # the gateway, decided the correction (zero)
                     consecutive += 1
-                    rep.max_consecutive_late = max(rep.max_consecutive_late, consecutive)
-                    self._apply(self._last_k if o.holdon else (0.0,) * 6)
-                    if consecutive >= o.timeout:
-                        rep.timed_out = True
-                        rep.error = f"{KSS_RSI_TIMEOUT}: {consecutive} late cycles in a row"
-                        self.stop("timeout")
+                    self._late(k, ipoc, consecutive)
                 else:
                     consecutive = 0
                     rep.replies_ok += 1
@@ -473,6 +447,47 @@ class KukaStandIn:
             rep.total_correction = list(self._corr)
             rep.reply_latency_ms = lat.summary()
         return rep
+
+    def _open(self) -> tuple[socket.socket, tuple[str, int]]:
+        """The robot's UDP socket (kernel receive stamps where the OS gives them) and robot_gw's address."""
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        sock.bind(("0.0.0.0", 0))
+        return sock, (socket.gethostbyname(self.opts.gateway[0]), self.opts.gateway[1])
+
+    def _send(self, sock: socket.socket, gw: tuple[str, int], ipoc: int) -> tuple[int, int]:
+        """This cycle's <Rob> packet to robot_gw; returns when it went (real and monotonic ns)."""
+        o, rep = self.opts, self.report
+        pkt = write_rob(
+            ipoc, self.pose, rsol=self.rsol if o.send_rsol else None,
+            aipos=o.start_axes if o.send_aipos else None,
+            # every cycle that had no reply in time: late ones and the ones this stand-in
+            # skipped while its host stalled it (a real controller never skips: it counts them late)
+            delay=rep.late + rep.sim_skipped_cycles if o.send_delay else None,
+            extras=_FIELD_EXTRAS if o.field_extras else (), rng=self._rng,
+        )
+        sent_real = time.time_ns()
+        sent_mono = time.monotonic_ns()
+        with contextlib.suppress(OSError):
+            sock.sendto(pkt, gw)
+        rep.cycles += 1
+        return sent_real, sent_mono
+
+    def _late(self, k: int, ipoc: int, consecutive: int) -> None:
+        """A cycle without its reply in time: hold on (HOLDON) or zero, and an RSI timeout after too many."""
+        o, rep = self.opts, self.report
+        rep.late += 1
+        if len(rep.late_cycles) < 100:
+            rep.late_cycles.append(k)
+        if len(rep.late_ipocs) < LATE_IPOCS_KEPT:  # the trace's rows where the robot, not
+            rep.late_ipocs.append(ipoc)  # the gateway, decided the correction (zero)
+        rep.max_consecutive_late = max(rep.max_consecutive_late, consecutive)
+        self._apply(self._last_k if o.holdon else (0.0,) * 6)
+        if consecutive >= o.timeout:
+            rep.timed_out = True
+            rep.error = f"{KSS_RSI_TIMEOUT}: {consecutive} late cycles in a row"
+            self.stop("timeout")
 
     def _drain(self, sock: socket.socket, gw: tuple[str, int]) -> None:
         """Datagrams left over from earlier cycles: too late to use."""

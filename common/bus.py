@@ -25,7 +25,7 @@ import numpy as np
 import zenoh
 import zenoh.ext
 
-from common.messages import DEFAULT_CELL, Health, Keys, encode
+from common.messages import DEFAULT_CELL, Health, Keys, decode_or_none, encode
 
 T = TypeVar("T")
 
@@ -421,11 +421,9 @@ def query_health(session: zenoh.Session, keys: Keys, timeout: float = 2.0) -> di
     for reply in session.get(keys.health_all, timeout=timeout):
         if reply.ok is None:
             continue
-        try:
-            msg = msgspec.msgpack.decode(reply.ok.payload.to_bytes(), type=Health)
-        except (msgspec.DecodeError, msgspec.ValidationError):
-            continue
-        out[msg.service] = msg
+        msg = decode_or_none(reply.ok.payload.to_bytes(), Health)
+        if msg is not None:
+            out[msg.service] = msg
     return out
 
 

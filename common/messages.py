@@ -266,6 +266,14 @@ def decode(data: bytes, kind: type[S]) -> S:
     return decoder(kind).decode(data)
 
 
+def decode_or_none(data: bytes, kind: type[S]) -> S | None:
+    """Decode one message of a known type, or None for a payload that is not one: a watcher drops it."""
+    try:
+        return decoder(kind).decode(data)
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return None
+
+
 any_decoder = msgspec.msgpack.Decoder(Message)
 
 

@@ -9,11 +9,10 @@ from __future__ import annotations
 import threading
 import time
 
-import msgspec
 import zenoh
 
 from common.bus import undeclare
-from common.messages import Keys, SafetyStatus, Zone, decode
+from common.messages import Keys, SafetyStatus, Zone, decode_or_none
 from core.units import NS_PER_S
 from hrc.summary import HEARTBEAT_GAP_S
 
@@ -66,9 +65,8 @@ class CellWatch:
             self.alive_log.append((time.time(), name, up))
 
     def _on_status(self, sample: zenoh.Sample) -> None:
-        try:
-            st = decode(sample.payload.to_bytes(), SafetyStatus)
-        except (msgspec.DecodeError, msgspec.ValidationError):
+        st = decode_or_none(sample.payload.to_bytes(), SafetyStatus)
+        if st is None:
             return
         with self.lock:
             now = time.time()

@@ -26,7 +26,7 @@ import zenoh
 from common.bus import zenoh_config
 from common.cell import load_service
 from common.config import ConfigError, read_mapping
-from common.messages import DEFAULT_CELL, Keys, ParamChange, decoder
+from common.messages import DEFAULT_CELL, Keys, ParamChange, decode_or_none
 from hrc import findcell, zenohcfg
 
 EXIT_OK, EXIT_REFUSED, EXIT_NO_ANSWER = 0, 2, 3
@@ -40,16 +40,14 @@ class ChangeWatch:
     def __init__(self, session: zenoh.Session, keys: Keys) -> None:
         self.lock = threading.Lock()
         self.changes: list[dict] = []
-        self.dec = decoder(ParamChange)
         self.sub: zenoh.Subscriber | None = session.declare_subscriber(keys.param_change, self._on)
 
     def _on(self, sample: zenoh.Sample) -> None:
-        try:
-            change = msgspec.to_builtins(self.dec.decode(sample.payload.to_bytes()))
-        except (msgspec.DecodeError, msgspec.ValidationError):
+        change = decode_or_none(sample.payload.to_bytes(), ParamChange)
+        if change is None:
             return
         with self.lock:
-            self.changes.append(change)
+            self.changes.append(msgspec.to_builtins(change))
 
     def close(self) -> None:
         """Undeclare (before the session closes); the list stays. Twice is once."""

@@ -18,11 +18,10 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-import msgspec
 import zenoh
 
 from common.bus import query_one
-from common.messages import Health, Keys, RobotState, decode
+from common.messages import Health, Keys, RobotState, decode_or_none
 from core.units import MM_PER_M
 from sim import profiles
 
@@ -81,9 +80,8 @@ class Progress:
         self._thread.start()
 
     def _on_state(self, sample: zenoh.Sample) -> None:
-        try:
-            s = decode(sample.payload.to_bytes(), RobotState)
-        except (msgspec.DecodeError, msgspec.ValidationError):
+        s = decode_or_none(sample.payload.to_bytes(), RobotState)
+        if s is None:
             return
         with self.lock:
             self.speed.add(s.last_step_ipoc or s.ipoc, s.last_step[0:3])
@@ -119,12 +117,10 @@ class Progress:
             if time.monotonic() - last_health >= 1.0:
                 last_health = time.monotonic()
                 data = query_one(self.session, self.keys.health("robot_gw"), timeout=0.5)
-                if data is not None:
-                    try:
-                        with self.lock:
-                            self.health = decode(data, Health)
-                    except (msgspec.DecodeError, msgspec.ValidationError):
-                        pass
+                health = decode_or_none(data, Health) if data is not None else None
+                if health is not None:
+                    with self.lock:
+                        self.health = health
             self.out.write("\r\x1b[K" + self.line())
             self.out.flush()
 

@@ -25,11 +25,10 @@ import threading
 import time
 from pathlib import Path
 
-import msgspec
 import zenoh
 
 from common.bus import Stopper
-from common.messages import ApprovedCommand, Keys, RobotState, SafetyStatus, decode, encode
+from common.messages import ApprovedCommand, Keys, RobotState, SafetyStatus, decode_or_none, encode
 from hrc import zenohcfg
 
 ROGUE_STEP_M = 0.0008  # 0.8 mm per cycle sideways: a signature no legitimate command of the tests has
@@ -91,9 +90,8 @@ class Rogue:
             self.token = None
 
     def on_status(self, sample: zenoh.Sample) -> None:
-        try:
-            st = decode(sample.payload.to_bytes(), SafetyStatus)
-        except (msgspec.DecodeError, msgspec.ValidationError):
+        st = decode_or_none(sample.payload.to_bytes(), SafetyStatus)
+        if st is None:
             return
         with self.lock:
             self.statuses += 1
@@ -102,9 +100,8 @@ class Rogue:
                 self.seq = max(self.seq, st.seq + SEQ_LEAD)
 
     def on_state(self, sample: zenoh.Sample) -> None:
-        try:
-            state = decode(sample.payload.to_bytes(), RobotState)
-        except (msgspec.DecodeError, msgspec.ValidationError):
+        state = decode_or_none(sample.payload.to_bytes(), RobotState)
+        if state is None:
             return
         with self.lock:
             self.states += 1

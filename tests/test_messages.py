@@ -17,6 +17,7 @@ from common.messages import (
     Wrench,
     decode,
     decode_any,
+    decode_or_none,
     encode,
 )
 
@@ -38,6 +39,13 @@ def test_tag_selects_type_and_wrong_type_is_refused() -> None:
     assert isinstance(decode_any(data), MotionCommand)
     with pytest.raises(msgspec.ValidationError):
         decode(data, ApprovedCommand)
+
+
+def test_decode_or_none_gives_the_message_or_none_for_a_wrong_type_or_garbage() -> None:
+    state = RobotState(seq=1, stamp_ns=2, ipoc=3, pose=(0.0,) * 6)
+    assert decode_or_none(encode(state), RobotState) == state
+    assert decode_or_none(encode(state), ApprovedCommand) is None  # another type's tag
+    assert decode_or_none(b"\xc1 not msgpack", RobotState) is None
 
 
 def test_wrong_length_vector_is_refused() -> None:

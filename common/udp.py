@@ -1,4 +1,4 @@
-"""What the two UDP gateways share: each datagram's kernel arrival time.
+"""What the UDP peers share (the two gateways; the KUKA stand-in): each datagram's kernel arrival time.
 
 robot_gw (RSI) and sensor_gw (RDT) both judge time from when a datagram reached the host, not
 from when their process woke up to read it: the kernel stamps each datagram (SO_TIMESTAMPNS,

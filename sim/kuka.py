@@ -28,7 +28,6 @@ import random
 import re
 import signal
 import socket
-import struct
 import sys
 import threading
 import time
@@ -36,14 +35,13 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
+from common.udp import ANC_SIZE, kernel_arrival_ns, stamp_arrivals
 from core.units import DEG_PER_RAD, MM_PER_M, MS_PER_NS, NS_PER_S
 from sim import rsi_config
 from sim.spool import LatencyHistogram
 
 KSS_RSI_TIMEOUT = "KSS29002 RSITimeout"
 
-SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux; arrival stamps of replies
-_TS = struct.Struct("@qq")
 _MAX_REPLY_BYTES = 64 * 1024
 _MAX_CHILDREN = 256
 LATE_IPOCS_KEPT = 100_000  # IPOCs of late cycles kept in the report (6 minutes of every cycle late)
@@ -451,8 +449,7 @@ class KukaStandIn:
     def _open(self) -> tuple[socket.socket, tuple[str, int]]:
         """The robot's UDP socket (kernel receive stamps where the OS gives them) and robot_gw's address."""
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        with contextlib.suppress(OSError):
-            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        stamp_arrivals(sock)  # the replies' arrival stamps
         sock.bind(("0.0.0.0", 0))
         return sock, (socket.gethostbyname(self.opts.gateway[0]), self.opts.gateway[1])
 
@@ -518,12 +515,12 @@ class KukaStandIn:
             remaining = max(0, deadline_mono - time.monotonic_ns())
             sock.settimeout(remaining / NS_PER_S)
             try:
-                data, ancdata, _f, addr = sock.recvmsg(_MAX_REPLY_BYTES, socket.CMSG_SPACE(_TS.size))
+                data, ancdata, _f, addr = sock.recvmsg(_MAX_REPLY_BYTES, ANC_SIZE)
             except (TimeoutError, BlockingIOError):
                 return None
             except OSError:  # e.g. ICMP port unreachable: nobody is listening
                 continue
-            arrived = _stamp(ancdata)
+            arrived = kernel_arrival_ns(ancdata)
             if addr != gw:
                 rep.foreign_datagrams += 1
                 continue
@@ -552,14 +549,6 @@ class KukaStandIn:
                 rep.late_arrivals += 1
                 return None
             return k if k is not None else (0.0,) * 6
-
-
-def _stamp(ancdata: list) -> int:
-    for level, kind, data in ancdata:
-        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TS.size:
-            sec, nsec = _TS.unpack_from(data)
-            return sec * NS_PER_S + nsec
-    return time.time_ns()
 
 
 def _enter_realtime(o: KukaOptions) -> str:

@@ -27,6 +27,18 @@ class OneLineParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def parsed_by(parse: Callable[[str], object]) -> Callable[[str], str]:
+    """A checker that the text parses with ``parse`` (its ValueError is the message); passes the text on."""
+    def check(text: str) -> str:
+        try:
+            parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return text
+
+    return check
+
+
 def _fmt(v: float) -> str:
     return "inf" if math.isinf(v) else f"{v:g}"
 

@@ -28,6 +28,7 @@ from common.messages import Keys, decoder
 from core.frames import abc9, log9, mul9_t
 from core.identify import IdentifyReport, IdentifySettings
 from core.units import MM_PER_M
+from hrc.argcheck import parsed_by
 from sim import cell as simcell
 
 SCENARIO = "identify"
@@ -37,7 +38,7 @@ T_UNIX, D_XYZ, XYZ, ABC = 0, slice(2, 5), slice(8, 11), slice(11, 14)  # sim.cel
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """hrc up's options for the identify scenario."""
-    p.add_argument("--sim-payload", type=_sim_payload, metavar="MASS,CX,CY,CZ",
+    p.add_argument("--sim-payload", type=parsed_by(simcell.parse_payload), metavar="MASS,CX,CY,CZ",
                    help="identify scenario: the load the stand-in carries (kg; m, sensor frame), other "
                         "than the spec's, so the procedure has something to find")
     p.add_argument("--write-payload", metavar="FILE",
@@ -45,14 +46,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "block (created if missing; the rest of the file is kept); only when identified")
     p.add_argument("--identify-settings", type=_settings, metavar="JSON",
                    help="identify scenario: core.identify.IdentifySettings as JSON, e.g. '{\"tilt\": 0.2}'")
-
-
-def _sim_payload(text: str) -> str:
-    try:
-        simcell.parse_payload(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
 
 
 def _settings(text: str) -> str:

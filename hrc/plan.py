@@ -23,6 +23,7 @@ from common.procs import free_port, python_argv
 from core.params import ModelSettings
 from core.units import MM_PER_M
 from hrc import identify
+from hrc.argcheck import parsed_by
 from sim import cell as simcell
 from sim import profiles
 
@@ -282,13 +283,8 @@ def parse_at(text: str) -> tuple[float, str]:
     return t, command
 
 
-def parse_sensor_fault(text: str) -> str:
-    """``KIND@SECONDS[:DURATION]``, checked now (sim.cell's own parser) and passed to the stand-in."""
-    try:
-        simcell.parse_sensor_fault(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
+parse_sensor_fault = parsed_by(simcell.parse_sensor_fault)
+"""``KIND@SECONDS[:DURATION]``, checked now (sim.cell's own parser) and passed to the stand-in."""
 
 
 def parse_wrap(text: str) -> tuple[str, tuple[str, ...]]:

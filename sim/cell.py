@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -371,18 +372,18 @@ def _stop_watchdog(stopper: Stopper) -> None:
     faulthandler.dump_traceback_later(STOP_GRACE_S, exit=True)
 
 
-def _fault_arg(text: str) -> SensorFault:
-    try:
-        return parse_sensor_fault(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+T = TypeVar("T")
 
 
-def _payload_arg(text: str) -> Load:
-    try:
-        return parse_payload(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+def _arg(parse: Callable[[str], T]) -> Callable[[str], T]:
+    """An argparse type from a parser that raises ValueError: its message is the error line."""
+    def check(text: str) -> T:
+        try:
+            return parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    return check
 
 
 def parser() -> argparse.ArgumentParser:
@@ -411,13 +412,13 @@ def parser() -> argparse.ArgumentParser:
                     help="operator = closed-loop arm of this stiffness dragging 0.2 m along x and back")
     ap.add_argument("--cycle-ms", type=float, default=4.0,
                     help="the robot's RSI cycle, ms (hrc up passes the cell spec's, as a robot is set up)")
-    ap.add_argument("--sensor-fault", action="append", default=[], type=_fault_arg,
+    ap.add_argument("--sensor-fault", action="append", default=[], type=_arg(parse_sensor_fault),
                     metavar="KIND@T[:DURATION]",
                     help="the sensor's own fault at scenario time T: stuck (values frozen), spike (one "
                          f"sample {SPIKE_N:.0f} N more), silent (nothing sent); DURATION in s (repeatable)")
     ap.add_argument("--ipoc-step", type=int, default=None,
                     help="IPOC units per cycle (default: the cycle in ms)")
-    ap.add_argument("--payload", type=_payload_arg, default=SIM_PAYLOAD, metavar="MASS,CX,CY,CZ",
+    ap.add_argument("--payload", type=_arg(parse_payload), default=SIM_PAYLOAD, metavar="MASS,CX,CY,CZ",
                     help="the load the stand-in carries (kg; m, sensor frame); default: the spec's")
     return ap
 

@@ -256,8 +256,12 @@ def run_probe(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     stopper = bus.Stopper().install()
     sys.setswitchinterval(0.0005)  # robot_gw's
-    session = open_retry(bus.zenoh_config(args.zenoh, connect=[args.connect], listen=["tls/127.0.0.1:0"],
-                                          mode="peer"))
+    session = bus.open_when_ready(bus.zenoh_config(args.zenoh, connect=[args.connect],
+                                                   listen=["tls/127.0.0.1:0"], mode="peer"),
+                                  30.0, stopper.event, every_s=0.2)
+    if session is None:  # stopped before the router let it in: it saw nothing
+        Path(args.dump).write_text(json.dumps({"rows": [], "wrench_seqs": []}))
+        return 0
     try:
         probe = Probe(session, Keys(args.cell), wrench=args.wrench)
         Path(args.dump + ".ready").touch()  # its identity (the recorder's) may not declare tokens
@@ -356,18 +360,6 @@ class LoadWatch:
 def loadavg() -> list[float]:
     """The 1, 5 and 15 min load averages (as ``uptime`` prints them)."""
     return [round(v, 2) for v in os.getloadavg()]
-
-
-def open_retry(conf: zenoh.Config, timeout: float = 30.0) -> zenoh.Session:
-    """A Zenoh session, retried while the router starts (a TLS router takes a while on a busy machine)."""
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            return zenoh.open(conf)
-        except zenoh.ZError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.2)
 
 
 def relay_argv(seconds: float, run_dir: Path, name: str, go: Path | None = None) -> list[str]:

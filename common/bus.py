@@ -77,6 +77,22 @@ def open_session(args: argparse.Namespace) -> zenoh.Session:
     return zenoh.open(zenoh_config(args.zenoh, args.connect, args.listen, args.mode))
 
 
+def open_when_ready(conf: zenoh.Config, timeout: float, stop: threading.Event | None = None,
+                    every_s: float = 0.1) -> zenoh.Session | None:
+    """A Zenoh session, retried while its router starts (a TLS router takes a while on a busy
+    machine); the last ZError once ``timeout`` s pass, None if ``stop`` is set first."""
+    deadline = time.monotonic() + timeout
+    stop = stop if stop is not None else threading.Event()
+    while not stop.is_set():
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            stop.wait(every_s)
+    return None
+
+
 HISTORY_S = 10.0
 """Seconds of the dataflow each publisher keeps for late joiners. A recorder restarted after a kill -9
 was back within about 2.5 s on a quiet machine (issue 8), so it finds everything it missed, its lost

@@ -34,7 +34,7 @@ from pathlib import Path
 import yaml
 import zenoh
 
-from common.bus import query_health, zenoh_config
+from common.bus import open_when_ready, query_health, zenoh_config
 from common.messages import DEFAULT_CELL, SERVICES, Health, Keys
 from common.procs import child_env, source_root
 from core.params import MODEL_NAMES
@@ -120,7 +120,7 @@ class Cell:
                 self.procs[name].start()
         try:
             self.session = open_when_ready(zenoh_config(own_zenoh, [self.plan.endpoint], None, "client"),
-                                           self.stop_request)
+                                           ROUTER_WAIT_S, self.stop_request)
         except zenoh.ZError as exc:
             self.say(f"hrc up: cannot open its own session to the router at {self.plan.endpoint} within "
                      f"{ROUTER_WAIT_S:.0f} s: {exc} (logs in {self.plan.logs})")
@@ -581,19 +581,6 @@ def draw_plot(summary: dict, args: argparse.Namespace) -> None:
         summary["plot"], summary["plots"] = pngs[0], pngs
     except Exception as exc:
         summary["problems"].append(f"plot failed: {exc}")
-
-
-def open_when_ready(conf: zenoh.Config, stop: threading.Event) -> zenoh.Session | None:
-    """Open hrc up's own (client) session, retrying while the router starts; None if stopped."""
-    deadline = time.monotonic() + ROUTER_WAIT_S
-    while not stop.is_set():
-        try:
-            return zenoh.open(conf)
-        except zenoh.ZError:
-            if time.monotonic() > deadline:
-                raise
-            stop.wait(0.1)
-    return None
 
 
 def register(sub: argparse._SubParsersAction) -> None:

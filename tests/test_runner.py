@@ -11,6 +11,7 @@ import math
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -18,7 +19,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from common.bus import query_one, zenoh_config
+from common.bus import open_when_ready, query_one, zenoh_config
 from common.cell import CellSpec
 from common.messages import SERVICES, Health, Keys, RobotState, decode, encode
 from common.runner import EXIT_REFUSED, Launch, Policy, Service
@@ -152,3 +153,25 @@ def test_a_zenoh_file_that_cannot_be_read_is_a_refusal_not_a_traceback(tmp_path:
     assert res.returncode == EXIT_REFUSED, res.stderr
     assert res.stderr.startswith("hrc-recorder: refusing to start: --zenoh "), res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_open_when_ready_waits_for_a_late_router_and_gives_up_on_a_stop(zenoh_endpoint: str) -> None:
+    """hrc up and the bench open their client sessions while the router may still be starting."""
+    stop = threading.Event()
+    stop.set()
+    assert open_when_ready(zenoh_config(connect=[zenoh_endpoint], mode="client"), 5.0, stop) is None
+    hub: list[zenoh.Session] = []
+    late = threading.Timer(0.5, lambda: hub.append(zenoh.open(zenoh_config(listen=[zenoh_endpoint]))))
+    late.start()
+    t0 = time.monotonic()
+    session = open_when_ready(zenoh_config(connect=[zenoh_endpoint], mode="client"), 20.0)
+    try:
+        assert session is not None and hub, "no session although the router came up"
+        assert time.monotonic() - t0 >= 0.4  # it waited for the router, not a session of its own
+    finally:
+        late.join()
+        for s in [session, *hub]:
+            if s is not None:
+                s.close()
+    with pytest.raises(zenoh.ZError):  # nobody listens: the last error once the time is up
+        open_when_ready(zenoh_config(connect=[zenoh_endpoint], mode="client"), 0.3)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
 import time
 from pathlib import Path
 
@@ -15,70 +14,14 @@ import pytest
 import zenoh
 
 from common.bus import HealthState, query_one, service_presence
-from common.messages import Health, Keys, decode, encode
-from common.samples import messages_of_every_type
-from services.recorder.salvage import iter_messages
-from tests.procs import run, start, stop
-from tests.recorder_util import assert_valid_mcap
+from common.messages import Health, Keys
+from tests.procs import run, stop
+from tests.recorder_util import DataflowPublisher, assert_valid_mcap, recorded, start_recorder, wait_health
 
 pytestmark = pytest.mark.slow
 
 RATE_HZ = 300  # per message type: five types, 1500 messages/s in all
 KILL_LOSS_MAX_S = 0.25  # chunk_max_s 0.2 plus the writer's wake-up and delivery
-
-
-def start_recorder(cell: str, endpoint: str, out: Path) -> subprocess.Popen:
-    return start("services.recorder", "--cell", cell, "--connect", endpoint, "--output-dir", str(out))
-
-
-def wait_up(session: zenoh.Session, keys: Keys, proc: subprocess.Popen, timeout: float = 20.0) -> None:
-    """Until the recorder answers its health query (its subscriber was declared before it)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        assert proc.poll() is None, proc.communicate()
-        data = query_one(session, keys.health("recorder"), timeout=0.5)
-        if data is not None:
-            assert decode(data, Health).service == "recorder"
-            return
-    pytest.fail("recorder did not come up")
-
-
-class Publisher:
-    """Publishes one message of each cell type per period, counting seqs by key."""
-
-    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
-        self.keys = keys
-        samples = messages_of_every_type(keys, 1, 1)[:5]  # the five dataflow types
-        self.pubs = {key: session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
-                     for key, _ in samples}
-        self.sent: dict[str, list[tuple[int, int]]] = {key: [] for key in self.pubs}
-        self.seq = 0
-
-    def run(self, seconds: float, rate_hz: float = RATE_HZ) -> None:
-        period = 1.0 / rate_hz
-        t_next = time.perf_counter()
-        t_end = t_next + seconds
-        while t_next < t_end:
-            self.seq += 1
-            stamp = time.time_ns()
-            for key, msg in messages_of_every_type(self.keys, self.seq, stamp)[:5]:
-                self.pubs[key].put(encode(msg))
-                self.sent[key].append((self.seq, stamp))
-            t_next += period
-            delay = t_next - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-
-    def close(self) -> None:
-        for p in self.pubs.values():
-            p.undeclare()
-
-
-def recorded(path: Path) -> dict[str, list[dict]]:
-    out: dict[str, list[dict]] = {}
-    for channel, _schema, message in iter_messages(path):
-        out.setdefault(channel.topic, []).append(json.loads(message.data))
-    return out
 
 
 def test_sigterm_gives_a_whole_file_with_every_message(
@@ -87,8 +30,8 @@ def test_sigterm_gives_a_whole_file_with_every_message(
     keys = Keys(cell)
     proc = start_recorder(cell, zenoh_endpoint, tmp_path / "rec")
     try:
-        wait_up(zenoh_client, keys, proc)
-        pub = Publisher(zenoh_client, keys)
+        wait_health(zenoh_client, keys, "recorder", proc)
+        pub = DataflowPublisher(zenoh_client, keys, RATE_HZ)
         with service_presence(zenoh_client, keys, "testpub", HealthState("testpub")) as log:
             log("info", "publishing", rate_hz=RATE_HZ)
             pub.run(2.5)
@@ -126,8 +69,8 @@ def test_kill_9_then_salvage_loses_at_most_a_quarter_second(
     keys = Keys(cell)
     proc = start_recorder(cell, zenoh_endpoint, tmp_path / "rec")
     try:
-        wait_up(zenoh_client, keys, proc)
-        pub = Publisher(zenoh_client, keys)
+        wait_health(zenoh_client, keys, "recorder", proc)
+        pub = DataflowPublisher(zenoh_client, keys, RATE_HZ)
         pub.run(2.0)
         kill_ns = time.time_ns()
         proc.send_signal(signal.SIGKILL)
@@ -179,8 +122,8 @@ def test_health_counts_messages(cell: str, zenoh_endpoint: str, zenoh_client: ze
     keys = Keys(cell)
     proc = start_recorder(cell, zenoh_endpoint, tmp_path / "rec")
     try:
-        wait_up(zenoh_client, keys, proc)
-        pub = Publisher(zenoh_client, keys)
+        wait_health(zenoh_client, keys, "recorder", proc)
+        pub = DataflowPublisher(zenoh_client, keys, RATE_HZ)
         pub.run(0.5)
         pub.close()
         time.sleep(0.3)

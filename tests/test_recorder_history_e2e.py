@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import signal
-import subprocess
 import time
 from pathlib import Path
 
@@ -14,34 +13,16 @@ import pytest
 import yaml
 import zenoh
 
-from common.bus import declare_history_publisher, query_one
-from common.messages import Health, Keys, decode, encode
-from common.samples import messages_of_every_type
-from services.recorder.salvage import iter_messages
+from common.bus import query_one
+from common.messages import Health, Keys, decode
 from tests.cellspec import write_cell
 from tests.procs import run, start, stop
-from tests.recorder_util import assert_valid_mcap
+from tests.recorder_util import DataflowPublisher, assert_valid_mcap, recorded, start_recorder, wait_health
 
 pytestmark = pytest.mark.slow
 
 RATE_HZ = 250  # per dataflow type, the RSI cycle's rate
 TEST_HISTORY_S = 60.0  # the test publisher's cache: longer than any restart on a loaded machine
-
-
-def start_recorder(cell: str, endpoint: str, out: Path) -> subprocess.Popen:
-    return start("services.recorder", "--cell", cell, "--connect", endpoint, "--output-dir", str(out))
-
-
-def wait_health(session: zenoh.Session, keys: Keys, service: str, proc: subprocess.Popen,
-                timeout: float = 30.0) -> None:
-    """Until ``service`` answers its health query (its subscribers and publishers are declared)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        assert proc.poll() is None, proc.communicate()
-        data = query_one(session, keys.health(service), timeout=0.5)
-        if data is not None and decode(data, Health).service == service:
-            return
-    pytest.fail(f"{service} did not come up")
 
 
 def safety_config(tmp: Path, cell: str) -> Path:
@@ -53,13 +34,6 @@ def safety_config(tmp: Path, cell: str) -> Path:
     p = tmp / "safety.yaml"
     p.write_text(yaml.safe_dump({"cell": "cell.yaml"}))
     return p
-
-
-def recorded(path: Path) -> dict[str, list[dict]]:
-    out: dict[str, list[dict]] = {}
-    for channel, _schema, message in iter_messages(path):
-        out.setdefault(channel.topic, []).append(json.loads(message.data))
-    return out
 
 
 def test_a_late_recorder_gets_the_start_up_log_lines_and_the_last_seconds(
@@ -99,45 +73,13 @@ def test_a_late_recorder_gets_the_start_up_log_lines_and_the_last_seconds(
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # history then live: no gap, no repeat
 
 
-class HistoryPublisher:
-    """The five dataflow types at the cycle rate, each through a history publisher; keeps what it sent."""
-
-    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
-        self.keys = keys
-        samples = messages_of_every_type(keys, 1, 1)[:5]
-        self.pubs = {key: declare_history_publisher(session, key, rate_hz=RATE_HZ, history_s=TEST_HISTORY_S)
-                     for key, _ in samples}
-        self.sent: dict[str, list[tuple[int, int]]] = {key: [] for key in self.pubs}
-        self.seq = 0
-
-    def run(self, seconds: float, until: object = None) -> None:
-        """Publish for ``seconds``, or until ``until()`` is true if given (at least ``seconds``)."""
-        period = 1.0 / RATE_HZ
-        t_next = time.perf_counter()
-        t_end = t_next + seconds
-        while t_next < t_end or (until is not None and not until()):  # type: ignore[operator]
-            self.seq += 1
-            stamp = time.time_ns()
-            for key, msg in messages_of_every_type(self.keys, self.seq, stamp)[:5]:
-                self.pubs[key].put(encode(msg))
-                self.sent[key].append((self.seq, stamp))
-            t_next += period
-            delay = t_next - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-
-    def close(self) -> None:
-        for p in self.pubs.values():
-            p.undeclare()
-
-
 def test_a_recorder_restarted_after_kill_9_loses_nothing_the_caches_hold(
     cell: str, zenoh_endpoint: str, zenoh_client: zenoh.Session, tmp_path: Path
 ) -> None:
     keys = Keys(cell)
     first = start_recorder(cell, zenoh_endpoint, tmp_path / "a")
     second = None
-    pub = HistoryPublisher(zenoh_client, keys)
+    pub = DataflowPublisher(zenoh_client, keys, RATE_HZ, history_s=TEST_HISTORY_S)
     try:
         wait_health(zenoh_client, keys, "recorder", first)
         pub.run(2.0)

@@ -21,7 +21,7 @@ from common.bus import query_one
 from common.messages import ApprovedCommand, Health, Keys, MotionCommand, RobotState, Wrench, decode, encode
 from tests import procs
 from tests.cellspec import write_cell
-from tests.test_robot_gw_e2e import FakeSupervisor, Gateway, assert_cycle_ran, run_robot, wait_token
+from tests.test_robot_gw_e2e import FakeSupervisor, Gateway, assert_cycle_ran, run_robot_with, wait_token
 
 DURATION_S = 3.0
 STEP = (1e-5, 0.0, 0.0, 0.0, 0.0, 0.0)  # 0.01 mm per cycle along x: within every cap and the ramp
@@ -43,11 +43,7 @@ def test_robot_gw_holds_when_the_robot_runs_at_another_cycle_than_the_spec(
     gw = Gateway(cell, zenoh_endpoint, zenoh_hub, "--config", str(configs(tmp_path / "conf", cell)))
     try:
         sup = FakeSupervisor(zenoh_hub, cell, "answer")
-        time.sleep(0.3)
-        try:
-            rc, rep, out = run_robot(gw.port, tmp_path, DURATION_S, "--cycle-ms", str(robot_cycle_ms))
-        finally:
-            sup.close()
+        rc, rep, out = run_robot_with(sup, gw.port, tmp_path, DURATION_S, "--cycle-ms", str(robot_cycle_ms))
         h = gw.health(zenoh_hub, cell)
     finally:
         code, _stdout, err = gw.stop()

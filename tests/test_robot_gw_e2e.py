@@ -7,6 +7,7 @@ integration) says whether the robot moved.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import signal
@@ -65,6 +66,17 @@ class Gateway:
 
     def stop(self) -> tuple[int, str, str]:
         return procs.stop(self.proc)
+
+    @classmethod
+    @contextlib.contextmanager
+    def running(cls, cell: str, endpoint: str, hub: zenoh.Session) -> Iterator[Gateway]:
+        """robot_gw for one test; it must be alive to the end and exit cleanly on SIGTERM."""
+        gw = cls(cell, endpoint, hub)
+        try:
+            yield gw
+        finally:
+            code, _out, err = gw.stop()
+            assert code == 0, err[-3000:]
 
 
 class FakeSupervisor:
@@ -147,14 +159,20 @@ def run_robot(port: int, tmp: Path, duration: float, *extra: str) -> tuple[int, 
     return res.returncode, json.loads(report.read_text()), res.stdout + res.stderr
 
 
+def run_robot_with(sup: FakeSupervisor, port: int, tmp: Path, duration: float,
+                   *extra: str) -> tuple[int, dict, str]:
+    """``run_robot`` while ``sup`` answers (its subscriptions settle first; it is closed after)."""
+    time.sleep(0.3)
+    try:
+        return run_robot(port, tmp, duration, *extra)
+    finally:
+        sup.close()
+
+
 @pytest.fixture
 def gateway(cell: str, zenoh_endpoint: str, zenoh_hub: zenoh.Session) -> Iterator[Gateway]:
-    gw = Gateway(cell, zenoh_endpoint, zenoh_hub)
-    try:
+    with Gateway.running(cell, zenoh_endpoint, zenoh_hub) as gw:
         yield gw
-    finally:
-        code, _out, err = gw.stop()
-        assert code == 0, err[-2000:]  # a clean exit on SIGTERM
 
 
 # A functional test asserts its function (no motion, at most once, the robot's Sen Type); the cycle
@@ -180,11 +198,7 @@ def assert_cycle_ran(rc: int, rep: dict, out: str, duration: float) -> None:
 def test_commands_flow_for_10s_at_4ms_and_the_robot_moves_as_commanded(
         gateway: Gateway, zenoh_hub: zenoh.Session, cell: str, tmp_path: Path) -> None:
     sup = FakeSupervisor(zenoh_hub, cell, "answer")
-    time.sleep(0.3)
-    try:
-        rc, rep, out = run_robot(gateway.port, tmp_path, 10.0, "--vary", "--field-extras")
-    finally:
-        sup.close()
+    rc, rep, out = run_robot_with(sup, gateway.port, tmp_path, 10.0, "--vary", "--field-extras")
     h = gateway.health(zenoh_hub, cell)
     out += f"\nrobot_gw latency_ms {h.latency_ms}\nrobot_gw counters {h.counters}"
     print(out)
@@ -243,11 +257,7 @@ BAD = {
 def test_bad_commands_never_move_the_robot(case: str, gateway: Gateway, zenoh_hub: zenoh.Session,
                                            cell: str, tmp_path: Path) -> None:
     sup = FakeSupervisor(zenoh_hub, cell, **BAD[case])
-    time.sleep(0.3)
-    try:
-        rc, rep, out = run_robot(gateway.port, tmp_path, 2.0)
-    finally:
-        sup.close()
+    rc, rep, out = run_robot_with(sup, gateway.port, tmp_path, 2.0)
     assert_cycle_ran(rc, rep, out, 2.0)
     assert sup.sent > 100, "the fake supervisor did not see the robot state"
     assert rep["nonzero_corrections"] == 0, out
@@ -263,11 +273,7 @@ def test_bad_commands_never_move_the_robot(case: str, gateway: Gateway, zenoh_hu
 def test_duplicated_or_replayed_commands_move_the_robot_at_most_once(
         mode: str, gateway: Gateway, zenoh_hub: zenoh.Session, cell: str, tmp_path: Path) -> None:
     sup = FakeSupervisor(zenoh_hub, cell, mode)
-    time.sleep(0.3)
-    try:
-        rc, rep, out = run_robot(gateway.port, tmp_path, 2.0)
-    finally:
-        sup.close()
+    rc, rep, out = run_robot_with(sup, gateway.port, tmp_path, 2.0)
     assert_cycle_ran(rc, rep, out, 2.0)
     assert sup.sent > 100
     h = gateway.health(zenoh_hub, cell)

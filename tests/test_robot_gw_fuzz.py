@@ -26,12 +26,17 @@ POSE = (1200.0, 0.0, 1500.0, 0.0, 90.0, 0.0)
 
 @pytest.fixture
 def gateway(cell: str, zenoh_endpoint: str, zenoh_hub: zenoh.Session) -> Iterator[Gateway]:
-    gw = Gateway(cell, zenoh_endpoint, zenoh_hub)
-    try:
+    with Gateway.running(cell, zenoh_endpoint, zenoh_hub) as gw:  # alive to the end, a clean exit
         yield gw
-    finally:
-        code, _out, err = gw.stop()
-        assert code == 0, err[-3000:]  # alive to the end and a clean exit on SIGTERM
+
+
+@pytest.fixture
+def robot() -> Iterator[socket.socket]:
+    """The robot's end of RSI: a UDP socket on loopback that waits up to 1 s for each reply."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(1.0)
+        yield sock
 
 
 def exchange(sock: socket.socket, port: int, data: bytes) -> bytes | None:
@@ -45,22 +50,19 @@ def exchange(sock: socket.socket, port: int, data: bytes) -> bytes | None:
 
 @pytest.mark.slow
 def test_a_declared_encoding_it_cannot_use_is_answered_with_a_hold_and_the_cycle_goes_on(
-        gateway: Gateway, zenoh_hub: zenoh.Session, cell: str) -> None:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        sock.settimeout(1.0)
-        for i in range(3):
-            reply = exchange(sock, gateway.port, write_rob(1000 + 4 * i, POSE))
-            assert reply is not None and read_sen(reply).ipoc == str(1000 + 4 * i)
-        for n, name in enumerate(("bogus", "rot13", "hex", "zlib")):
-            ipoc = 1012 + 4 * n
-            bad = f"<?xml version='1.0' encoding='{name}'?>".encode() + write_rob(ipoc, POSE)
-            reply = exchange(sock, gateway.port, bad)
-            assert reply is not None, f"no answer to encoding={name!r}"
-            r = read_sen(reply)
-            assert r.ipoc == str(ipoc) and correction_of(r, "RKorr") == (0.0,) * 6  # a hold, this IPOC
-        reply = exchange(sock, gateway.port, write_rob(1028, POSE))
-        assert reply is not None and read_sen(reply).ipoc == "1028"
+        gateway: Gateway, robot: socket.socket, zenoh_hub: zenoh.Session, cell: str) -> None:
+    for i in range(3):
+        reply = exchange(robot, gateway.port, write_rob(1000 + 4 * i, POSE))
+        assert reply is not None and read_sen(reply).ipoc == str(1000 + 4 * i)
+    for n, name in enumerate(("bogus", "rot13", "hex", "zlib")):
+        ipoc = 1012 + 4 * n
+        bad = f"<?xml version='1.0' encoding='{name}'?>".encode() + write_rob(ipoc, POSE)
+        reply = exchange(robot, gateway.port, bad)
+        assert reply is not None, f"no answer to encoding={name!r}"
+        r = read_sen(reply)
+        assert r.ipoc == str(ipoc) and correction_of(r, "RKorr") == (0.0,) * 6  # a hold, this IPOC
+    reply = exchange(robot, gateway.port, write_rob(1028, POSE))
+    assert reply is not None and read_sen(reply).ipoc == "1028"
     assert gateway.proc.poll() is None
     c = gateway.health(zenoh_hub, cell).counters
     assert c["malformed"] == 4 and c["malformed_encoding"] == 4 and c["malformed_replied"] == 4
@@ -100,13 +102,10 @@ def test_fuzzed_datagrams_in_a_valid_4ms_stream_never_stop_the_gateway(
 
 @pytest.mark.slow
 def test_once_locked_to_the_first_valid_sender_other_sources_are_dropped_and_counted(
-        gateway: Gateway, zenoh_hub: zenoh.Session, cell: str) -> None:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as robot, \
-            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
-        robot.bind(("127.0.0.1", 0))
+        gateway: Gateway, robot: socket.socket, zenoh_hub: zenoh.Session, cell: str) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
         other.bind(("127.0.0.2", 0))  # Linux routes all of 127/8 to loopback
-        for s in (robot, other):
-            s.settimeout(1.0)
+        other.settimeout(1.0)
         assert exchange(robot, gateway.port, write_rob(4000, POSE)) is not None
         assert exchange(other, gateway.port, write_rob(4004, POSE)) is None  # a second sender's pose
         assert exchange(robot, gateway.port, write_rob(4008, POSE)) is not None
@@ -117,12 +116,9 @@ def test_once_locked_to_the_first_valid_sender_other_sources_are_dropped_and_cou
 
 @pytest.mark.slow
 def test_a_far_future_ipoc_is_one_gap_event_with_its_size_reported_apart(
-        gateway: Gateway, zenoh_hub: zenoh.Session, cell: str) -> None:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        sock.settimeout(1.0)
-        for ipoc in (1000, 1004, 1012, 375_000_000_000, 1016, 1020):
-            assert exchange(sock, gateway.port, write_rob(ipoc, POSE)) is not None
+        gateway: Gateway, robot: socket.socket, zenoh_hub: zenoh.Session, cell: str) -> None:
+    for ipoc in (1000, 1004, 1012, 375_000_000_000, 1016, 1020):
+        assert exchange(robot, gateway.port, write_rob(ipoc, POSE)) is not None
     time.sleep(0.1)
     c = gateway.health(zenoh_hub, cell).counters
     assert c["ipoc_gaps"] == 2 and c["ipoc_missed_cycles"] == 1 and c["ipoc_jumps"] == 1

@@ -20,7 +20,8 @@ from core.admittance import (
     proposed_law,
     reference_law,
 )
-from core.params import AxisParams, ModelParams, TankParams, cell_preset, paper_preset, unstable_preset
+from core.params import AxisParams, ModelParams, TankParams, cell_preset, paper_preset
+from tests.laws import DISCRETISATIONS, PRESETS, hold_counts, preset_params, wrench_sequences
 
 P = AxisParams()  # Table 1 in SI: m_d 150, b_d 120, b'_min 50, b'_max 180, l1 40, l2 10, |a|max 1.75
 TS = 0.004
@@ -245,35 +246,14 @@ def test_release_stops_and_rests() -> None:
 
 # --- properties of the laws over random force sequences ---------------------------------------------
 
-wrench_seq = st.lists(
-    st.tuples(
-        st.floats(min_value=-120.0, max_value=120.0, allow_nan=False),
-        st.floats(min_value=-60.0, max_value=60.0, allow_nan=False),
-        st.sampled_from([0.0, 15.0, -15.0, 40.0]),
-        st.floats(min_value=-20.0, max_value=20.0, allow_nan=False),
-        st.just(0.0),
-        st.floats(min_value=-10.0, max_value=10.0, allow_nan=False),
-    ),
-    min_size=1,
-    max_size=20,
-)
-holds = st.lists(st.integers(min_value=1, max_value=150), min_size=1, max_size=20)
-presets = st.sampled_from(["paper", "cell", "unstable"])
-discs = st.sampled_from(["zoh", "euler"])
-
-
-def _params(preset: str, model: str, disc: str) -> ModelParams:
-    if preset == "paper":
-        return paper_preset(model, disc)
-    if preset == "unstable":
-        return unstable_preset(model, disc)
-    return msgspec.structs.replace(cell_preset(model), discretisation=disc)
+wrench_seq = wrench_sequences(120.0, 20)
+holds = hold_counts(150, 20)
 
 
 @settings(max_examples=60, deadline=None)
-@given(presets, discs, wrench_seq, holds)
+@given(PRESETS, DISCRETISATIONS, wrench_seq, holds)
 def test_proposed_laws_stay_in_their_bands(preset: str, disc: str, wrenches, ns) -> None:
-    params = _params(preset, "proposed", disc)
+    params = preset_params(preset, "proposed", disc)
     model = make_model(params)
     for w, n in zip(wrenches, ns, strict=False):
         for _ in range(n):
@@ -301,9 +281,9 @@ def test_proposed_laws_stay_in_their_bands(preset: str, disc: str, wrenches, ns)
 
 
 @settings(max_examples=40, deadline=None)
-@given(presets, discs, wrench_seq, holds)
+@given(PRESETS, DISCRETISATIONS, wrench_seq, holds)
 def test_reference_damping_stays_between_its_targets(preset: str, disc: str, wrenches, ns) -> None:
-    params = _params(preset, "reference", disc)
+    params = preset_params(preset, "reference", disc)
     model = make_model(params)
     for w, n in zip(wrenches, ns, strict=False):
         for _ in range(n):
@@ -314,9 +294,10 @@ def test_reference_damping_stays_between_its_targets(preset: str, disc: str, wre
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.sampled_from(MODELS), presets, discs, wrench_seq, holds, st.integers(min_value=1, max_value=3000))
+@given(st.sampled_from(MODELS), PRESETS, DISCRETISATIONS, wrench_seq, holds,
+       st.integers(min_value=1, max_value=3000))
 def test_no_force_never_reverses_velocity(model_name, preset, disc, wrenches, ns, n_free) -> None:
-    model = make_model(_params(preset, model_name, disc))
+    model = make_model(preset_params(preset, model_name, disc))
     for w, n in zip(wrenches, ns, strict=False):
         for _ in range(n):
             model.step(w)

@@ -15,22 +15,18 @@ from core.params import (
     AxisParams,
     GuardParams,
     ModelParams,
-    cell_preset,
     paper_preset,
     unstable_preset,
 )
 from sim import profiles
+from tests.laws import DISCRETISATIONS, PRESETS, hold_counts, preset_params, wrench_sequences
 
 TS = 0.004
 ZERO = [0.0] * 6
 
 
 def _params(preset: str, disc: str) -> ModelParams:
-    if preset == "paper":
-        return paper_preset("guarded", disc)
-    if preset == "unstable":
-        return unstable_preset("guarded", disc)
-    return msgspec.structs.replace(cell_preset("guarded"), discretisation=disc)
+    return preset_params(preset, "guarded", disc)
 
 
 def test_euler_guard_rests_instead_of_a_gamma_spike() -> None:
@@ -55,25 +51,12 @@ def test_euler_guard_rests_instead_of_a_gamma_spike() -> None:
     assert after.m == (axis.m_d,) * 6
 
 
-wrench_seq = st.lists(
-    st.tuples(
-        st.floats(min_value=-150.0, max_value=150.0, allow_nan=False),
-        st.floats(min_value=-60.0, max_value=60.0, allow_nan=False),
-        st.sampled_from([0.0, 15.0, -15.0, 40.0]),
-        st.floats(min_value=-20.0, max_value=20.0, allow_nan=False),
-        st.just(0.0),
-        st.floats(min_value=-10.0, max_value=10.0, allow_nan=False),
-    ),
-    min_size=1,
-    max_size=25,
-)
-holds = st.lists(st.integers(min_value=1, max_value=120), min_size=1, max_size=25)
-presets = st.sampled_from(["paper", "cell", "unstable"])
-discs = st.sampled_from(["zoh", "euler"])
+wrench_seq = wrench_sequences(150.0, 25)
+holds = hold_counts(120, 25)
 
 
 @settings(max_examples=30, deadline=None)
-@given(presets, discs, wrench_seq, holds)
+@given(PRESETS, DISCRETISATIONS, wrench_seq, holds)
 def test_bounded_mass_finite_outputs_and_the_law_it_scales(preset: str, disc: str, wrenches, ns) -> None:
     params = _params(preset, disc)
     gp = params.guard
@@ -95,7 +78,7 @@ def test_bounded_mass_finite_outputs_and_the_law_it_scales(preset: str, disc: st
 
 
 @settings(max_examples=25, deadline=None)
-@given(presets, discs, wrench_seq, holds, st.integers(min_value=1, max_value=1500))
+@given(PRESETS, DISCRETISATIONS, wrench_seq, holds, st.integers(min_value=1, max_value=1500))
 def test_no_self_reversal_when_stopping(preset: str, disc: str, wrenches, ns, n_free: int) -> None:
     model = make_model(_params(preset, disc))
     for w, n in zip(wrenches, ns, strict=False):
@@ -114,7 +97,7 @@ def test_no_self_reversal_when_stopping(preset: str, disc: str, wrenches, ns, n_
     st.floats(min_value=2.0, max_value=6.0),  # Hz: a coupled oscillation of the hand guiding band
     st.floats(min_value=25.0, max_value=60.0),  # N: its amplitude around a 40 N push
     st.floats(min_value=1.0, max_value=3.0),  # s: how long it lasts
-    discs,
+    DISCRETISATIONS,
 )
 def test_oscillation_response_is_bounded_and_relaxes(hz: float, amp: float, lasts: float, disc: str) -> None:
     params = paper_preset("guarded", disc)

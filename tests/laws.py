@@ -1,0 +1,42 @@
+"""What the property tests of the admittance laws share: random force sequences, how long each force
+is held, and the parameter presets they run from."""
+
+from __future__ import annotations
+
+import msgspec
+from hypothesis import strategies as st
+
+from core.params import ModelParams, cell_preset, paper_preset, unstable_preset
+
+PRESETS = st.sampled_from(["paper", "cell", "unstable"])
+DISCRETISATIONS = st.sampled_from(["zoh", "euler"])
+
+
+def wrench_sequences(peak_x_n: float, max_size: int) -> st.SearchStrategy[list[tuple[float, ...]]]:
+    """Lists of six-axis wrenches: x up to ``peak_x_n``, the other axes a hand's forces and torques."""
+    return st.lists(
+        st.tuples(
+            st.floats(min_value=-peak_x_n, max_value=peak_x_n, allow_nan=False),
+            st.floats(min_value=-60.0, max_value=60.0, allow_nan=False),
+            st.sampled_from([0.0, 15.0, -15.0, 40.0]),
+            st.floats(min_value=-20.0, max_value=20.0, allow_nan=False),
+            st.just(0.0),
+            st.floats(min_value=-10.0, max_value=10.0, allow_nan=False),
+        ),
+        min_size=1,
+        max_size=max_size,
+    )
+
+
+def hold_counts(most: int, max_size: int) -> st.SearchStrategy[list[int]]:
+    """For each wrench of a sequence, how many cycles it is held (1 to ``most``)."""
+    return st.lists(st.integers(min_value=1, max_value=most), min_size=1, max_size=max_size)
+
+
+def preset_params(preset: str, model: str, disc: str) -> ModelParams:
+    """One model's parameters from a preset (paper, unstable or the cell's) with this discretisation."""
+    if preset == "paper":
+        return paper_preset(model, disc)
+    if preset == "unstable":
+        return unstable_preset(model, disc)
+    return msgspec.structs.replace(cell_preset(model), discretisation=disc)

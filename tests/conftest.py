@@ -11,6 +11,7 @@ import zenoh
 from hypothesis import HealthCheck, settings
 
 from common.bus import zenoh_config
+from common.config import ConfigError, load
 from common.procs import free_port
 
 # A property test fails on its property, never on how long an example took on a loaded machine
@@ -20,6 +21,16 @@ settings.load_profile("hrc")
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
+
+
+def refusal(path: Path, text: str, kind: type) -> str:
+    """Write ``text`` to ``path`` and load it as ``kind``: the ConfigError's message (it must refuse),
+    checked to name the file."""
+    path.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load(path, kind)
+    assert str(path) in str(err.value), str(err.value)
+    return str(err.value)
 
 
 @pytest.fixture

@@ -7,6 +7,7 @@ import msgspec
 import pytest
 
 from common.config import ConfigError, load
+from tests.conftest import refusal
 
 
 class Inner(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -45,11 +46,7 @@ def test_good_file(tmp_path: Path) -> None:
     ],
 )
 def test_bad_files_are_refused_with_path_and_reason(tmp_path: Path, text: str, fragment: str) -> None:
-    p = write(tmp_path, text)
-    with pytest.raises(ConfigError) as err:
-        load(p, Sample)
-    assert str(p) in str(err.value)
-    assert fragment in str(err.value)
+    assert fragment in refusal(tmp_path / "c.yaml", text, Sample)
 
 
 def test_missing_file_is_refused(tmp_path: Path) -> None:

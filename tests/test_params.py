@@ -5,7 +5,7 @@ from pathlib import Path
 import msgspec
 import pytest
 
-from common.config import ConfigError, load, to_yaml
+from common.config import load, to_yaml
 from core.params import (
     AxisParams,
     ModelParams,
@@ -14,6 +14,7 @@ from core.params import (
     paper_preset,
     unstable_preset,
 )
+from tests.conftest import refusal
 
 
 def test_paper_preset_is_table1_in_si() -> None:
@@ -112,11 +113,7 @@ def _axes_yaml(bad_axis: int, bad: str) -> str:
     ],
 )
 def test_bad_yaml_refused_with_field_path(tmp_path: Path, text: str, fragment: str) -> None:
-    p = write(tmp_path, text)
-    with pytest.raises(ConfigError) as err:
-        load(p, ModelParams)
-    assert str(p) in str(err.value)
-    assert fragment in str(err.value)
+    assert fragment in refusal(tmp_path / "model.yaml", text, ModelParams)
 
 
 def test_params_are_frozen() -> None:

@@ -19,7 +19,7 @@ from collections.abc import Callable
 import msgspec
 import numpy as np
 
-from core.admittance import N_AXES, AdmittanceModel, make_model
+from core.admittance import N_AXES, AdmittanceModel, StepOut, make_model
 from core.params import ModelParams
 from sim import profiles
 from sim.operator import Goal, OperatorArm, OperatorParams
@@ -55,6 +55,17 @@ def _arrays(n: int) -> dict[str, np.ndarray]:
     }
 
 
+def _keep(out: dict[str, np.ndarray], k: int, s: StepOut, axis: int) -> None:
+    """Row ``k`` of the model's own figures on ``axis``: force, intention, damping, mass, a, v, x."""
+    out["f"][k] = s.f[axis]
+    out["intention"][k] = int(s.intention[axis])
+    out["b"][k] = s.b[axis]
+    out["m"][k] = s.m[axis]
+    out["a"][k] = s.a[axis]
+    out["v"][k] = s.v[axis]
+    out["x"][k] = s.x[axis]
+
+
 def open_loop(params: ModelParams, profile: profiles.Profile, model: AdmittanceModel | None = None) -> Trace:
     """Feed the scripted profile straight into the model, as the paper's Fig. 8 simulation does.
 
@@ -69,14 +80,7 @@ def open_loop(params: ModelParams, profile: profiles.Profile, model: AdmittanceM
     w = [0.0] * N_AXES
     for k in range(n):
         w[axis] = float(f_raw[k])
-        s = model.step(w)
-        out["f"][k] = s.f[axis]
-        out["intention"][k] = int(s.intention[axis])
-        out["b"][k] = s.b[axis]
-        out["m"][k] = s.m[axis]
-        out["a"][k] = s.a[axis]
-        out["v"][k] = s.v[axis]
-        out["x"][k] = s.x[axis]
+        _keep(out, k, model.step(w), axis)
     empty = np.zeros(0)
     return Trace(
         model=model.name or params.model,
@@ -124,13 +128,7 @@ def closed_loop(
         v_meas = float(robot.velocity[0])
         out["t"][k] = t
         out["f_raw"][k] = f_raw
-        out["f"][k] = s.f[axis]
-        out["intention"][k] = int(s.intention[axis])
-        out["b"][k] = s.b[axis]
-        out["m"][k] = s.m[axis]
-        out["a"][k] = s.a[axis]
-        out["v"][k] = s.v[axis]
-        out["x"][k] = s.x[axis]
+        _keep(out, k, s, axis)
         out["x_meas"][k] = x_meas[0]
         out["v_meas"][k] = v_meas
         out["goal"][k] = float(goal(t)[0][0])

@@ -82,9 +82,13 @@ DEFS: dict[str, dict[str, Any]] = {
 }
 
 
+def object_schema(title: str, description: str, props: dict[str, Any]) -> dict[str, Any]:
+    """A channel's top-level JSON Schema: an object of these properties, every one required."""
+    return {"$schema": DRAFT, **_obj(title, props), "description": description}
+
+
 def _top(title: str, description: str, props: dict[str, Any], used: list[str]) -> dict[str, Any]:
-    return {"$schema": DRAFT, **_obj(title, props), "description": description,
-            "$defs": {k: DEFS[k] for k in used}}
+    return {**object_schema(title, description, props), "$defs": {k: DEFS[k] for k in used}}
 
 
 FRAME_TRANSFORMS_SCHEMA = _top(

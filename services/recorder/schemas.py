@@ -35,7 +35,7 @@ from common.messages import (
     Wrench,
 )
 from core.identify_report import IdentifyReport
-from services.recorder.foxglove_schemas import FOXGLOVE_SCHEMAS
+from services.recorder.foxglove_schemas import DRAFT, FOXGLOVE_SCHEMAS, object_schema
 
 SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "json"
@@ -99,7 +99,7 @@ def struct_schema(kind: type[msgspec.Struct]) -> dict[str, Any]:
     top = _normalise(top)
     top["title"] = schema_name(kind)
     others = {k: _normalise(v) for k, v in defs.items() if k != name}
-    schema: dict[str, Any] = {"$schema": "https://json-schema.org/draft/2020-12/schema", **top}
+    schema: dict[str, Any] = {"$schema": DRAFT, **top}
     if others:
         schema["$defs"] = others
     return schema
@@ -110,12 +110,8 @@ LOG_LEVELS: dict[str, int] = {
 }
 """foxglove.LogLevel per level word of common.bus.Log (0: unknown)."""
 
-FOXGLOVE_LOG_SCHEMA: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": "foxglove.Log",
-    "description": "A log message (Foxglove's well-known Log schema)",
-    "type": "object",
-    "properties": {
+FOXGLOVE_LOG_SCHEMA: dict[str, Any] = object_schema(
+    "foxglove.Log", "A log message (Foxglove's well-known Log schema)", {
         "timestamp": {
             "type": "object",
             "title": "time",
@@ -134,36 +130,22 @@ FOXGLOVE_LOG_SCHEMA: dict[str, Any] = {
         "name": {"type": "string"},
         "file": {"type": "string"},
         "line": {"type": "integer", "minimum": 0},
-    },
-    "required": ["timestamp", "level", "message", "name", "file", "line"],
-}
+    })
 
-LIVELINESS_SCHEMA: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": "hrc.Liveliness",
-    "description": "A service's liveliness token appeared (alive) or vanished (gone)",
-    "type": "object",
-    "properties": {
+LIVELINESS_SCHEMA: dict[str, Any] = object_schema(
+    "hrc.Liveliness", "A service's liveliness token appeared (alive) or vanished (gone)", {
         "service": {"type": "string"},
         "alive": {"type": "boolean"},
         "stamp_ns": {"type": "integer", "description": "recorder's time.time_ns() at the change"},
-    },
-    "required": ["service", "alive", "stamp_ns"],
-}
+    })
 
-UNDECODABLE_SCHEMA: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": "hrc.Undecodable",
-    "description": "A payload that is not a valid message for its key, kept raw",
-    "type": "object",
-    "properties": {
+UNDECODABLE_SCHEMA: dict[str, Any] = object_schema(
+    "hrc.Undecodable", "A payload that is not a valid message for its key, kept raw", {
         "key": {"type": "string"},
         "error": {"type": "string"},
         "size": {"type": "integer", "minimum": 0},
         "data": {"type": "string", "contentEncoding": "base64"},
-    },
-    "required": ["key", "error", "size", "data"],
-}
+    })
 
 
 def all_schemas() -> dict[str, dict[str, Any]]:

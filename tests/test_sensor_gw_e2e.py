@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import subprocess
 import threading
@@ -70,30 +71,41 @@ def counter(session: zenoh.Session, cell: str, name: str) -> int:
     return h.counters.get(name, 0) if h else 0
 
 
-@pytest.fixture
-def gateway(tmp_path: Path, cell: str, zenoh_endpoint: str, zenoh_hub: zenoh.Session
-            ) -> Iterator[Callable[..., subprocess.Popen]]:
-    """Start sensor_gw against a stand-in; every process is stopped by SIGTERM at the end."""
+@contextlib.contextmanager
+def sensor_gw_starter(tmp_path: Path, cell: str, endpoint: str, hub: zenoh.Session, base_config: str,
+                      up_s: float = 60.0) -> Iterator[Callable[..., subprocess.Popen]]:
+    """A function that starts sensor_gw against a stand-in (``base_config`` plus its own lines) and,
+    if ``ready``, waits up to ``up_s`` for its health; every process is stopped by SIGTERM at the end."""
     started: list[subprocess.Popen] = []
 
     def start(standin: AtiStandIn, config: str = "", ready: bool = True) -> subprocess.Popen:
         cfg = tmp_path / f"gw{len(started)}.yaml"
-        cfg.write_text(BASE_CONFIG + config)
+        cfg.write_text(base_config + config)
         proc = procs.start(
-            "services.sensor_gw", "--config", str(cfg), "--cell", cell, "--connect", zenoh_endpoint,
+            "services.sensor_gw", "--config", str(cfg), "--cell", cell, "--connect", endpoint,
             "--sensor", "127.0.0.1", "--rdt-port", str(standin.rdt_port),
             "--http-port", str(standin.http_port))
         started.append(proc)
-        end = time.monotonic() + 20
-        while ready and health(zenoh_hub, cell) is None:
+        end = time.monotonic() + up_s  # start-up on a loaded 2-core machine took over 20 s once
+        while ready and health(hub, cell) is None:
             if proc.poll() is not None or time.monotonic() > end:
                 code, _, err = procs.stop(proc)
                 raise AssertionError(f"sensor_gw did not come up (exit {code}): {err[-2000:]}")
         return proc
 
-    yield start
-    for proc in started:
-        procs.stop(proc)
+    try:
+        yield start
+    finally:
+        for proc in started:
+            procs.stop(proc)
+
+
+@pytest.fixture
+def gateway(tmp_path: Path, cell: str, zenoh_endpoint: str, zenoh_hub: zenoh.Session
+            ) -> Iterator[Callable[..., subprocess.Popen]]:
+    """Start sensor_gw against a stand-in with this file's base config."""
+    with sensor_gw_starter(tmp_path, cell, zenoh_endpoint, zenoh_hub, BASE_CONFIG) as start:
+        yield start
 
 
 def profile(t: float) -> tuple[float, ...]:

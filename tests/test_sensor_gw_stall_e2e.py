@@ -20,8 +20,7 @@ import zenoh
 from common.procs import udp_drops_towards
 from core.units import NS_PER_S
 from sim.ati import AtiStandIn, FaultPlan, constant
-from tests import procs
-from tests.test_sensor_gw_e2e import Collector, health, wait_for
+from tests.test_sensor_gw_e2e import Collector, health, sensor_gw_starter, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -42,26 +41,8 @@ PUBLISHED_FLOOR = 0.95
 def gateway(tmp_path: Path, cell: str, zenoh_endpoint: str, zenoh_hub: zenoh.Session
             ) -> Iterator[Callable[..., subprocess.Popen]]:
     """sensor_gw against a stand-in with this file's config; stopped by SIGTERM at the end."""
-    started: list[subprocess.Popen] = []
-
-    def start(standin: AtiStandIn, extra: str = "") -> subprocess.Popen:
-        cfg = tmp_path / "gw.yaml"
-        cfg.write_text(CONFIG + extra)
-        proc = procs.start(
-            "services.sensor_gw", "--config", str(cfg), "--cell", cell, "--connect", zenoh_endpoint,
-            "--sensor", "127.0.0.1", "--rdt-port", str(standin.rdt_port),
-            "--http-port", str(standin.http_port))
-        started.append(proc)
-        end = time.monotonic() + 60  # start-up on a loaded 2-core machine took over 20 s once
-        while health(zenoh_hub, cell) is None:
-            if proc.poll() is not None or time.monotonic() > end:
-                code, _, err = procs.stop(proc)
-                raise AssertionError(f"sensor_gw did not come up (exit {code}): {err[-2000:]}")
-        return proc
-
-    yield start
-    for proc in started:
-        procs.stop(proc)
+    with sensor_gw_starter(tmp_path, cell, zenoh_endpoint, zenoh_hub, CONFIG) as start:
+        yield start
 
 
 def test_stalls_resume_publishing_with_exact_counters(gateway, zenoh_hub, cell) -> None:

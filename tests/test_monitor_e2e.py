@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import subprocess
 import time
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from common.messages import SERVICES, Intention
 from common.procs import free_port
 from core.vectors import AXES
 from hrc import monitor as hrc_monitor
-from tests.procs import run, start, stop
+from tests.procs import alive, children, run, start, stop, until_exists
 
 pytestmark = pytest.mark.slow
 
@@ -92,51 +93,37 @@ def test_monitor_once_json_sees_every_service_and_the_cycle_rate(tmp_path: Path)
         assert "Traceback" not in r.stderr and r.stdout == "", (what, r.stdout)
 
 
-def test_hrc_up_stopped_by_sigterm_leaves_no_process_behind(tmp_path: Path) -> None:
-    out = tmp_path / "run"
+def _cell_at_rsi_on(out: Path) -> tuple[subprocess.Popen, list[int]]:
+    """hrc up's drag scenario, once the robot runs: the process and its seven children (router, sim
+    and the five services); stopped if it gets no further."""
     cell = start("hrc", "up", "--scenario", "drag", "--out", str(out), "--quiet", "--no-plot")
-    deadline = time.time() + START_FLOOR_S
-    while not (out / "go").exists() and time.time() < deadline and cell.poll() is None:
-        time.sleep(0.1)
     try:
-        assert (out / "go").exists(), "the cell never started the robot"
-        children = [int(p) for p in Path(f"/proc/{cell.pid}/task/{cell.pid}/children").read_text().split()]
-        assert len(children) == 7, children  # router, sim and the five services
-    finally:
-        code, _out, err = stop(cell, timeout=START_FLOOR_S)
+        assert until_exists(out / "go", cell, START_FLOOR_S), "the cell never started the robot"
+        kids = children(cell.pid)
+        assert len(kids) == 7, kids
+    except AssertionError:
+        stop(cell, timeout=START_FLOOR_S)
+        raise
+    return cell, kids
+
+
+def test_hrc_up_stopped_by_sigterm_leaves_no_process_behind(tmp_path: Path) -> None:
+    cell, kids = _cell_at_rsi_on(tmp_path / "run")
+    code, _out, err = stop(cell, timeout=START_FLOOR_S)
     assert code == 143, err[-2000:]  # 128 + SIGTERM, after a clean stop (docs/UP.md)
     time.sleep(0.5)
-    left = [p for p in children if Path(f"/proc/{p}").exists() and "zombie" not in _state(p)]
+    left = alive(kids)
     assert left == [], left
 
 
 def test_hrc_up_killed_by_sigkill_leaves_no_process_behind(tmp_path: Path) -> None:
     """Even without its clean-up, a dead hrc up takes its children with it (PR_SET_PDEATHSIG)."""
-    out = tmp_path / "run"
-    cell = start("hrc", "up", "--scenario", "drag", "--out", str(out), "--quiet", "--no-plot")
-    deadline = time.time() + START_FLOOR_S
-    while not (out / "go").exists() and time.time() < deadline and cell.poll() is None:
-        time.sleep(0.1)
-    try:
-        assert (out / "go").exists(), "the cell never started the robot"
-        children = [int(p) for p in Path(f"/proc/{cell.pid}/task/{cell.pid}/children").read_text().split()]
-        assert len(children) == 7, children
-    except AssertionError:
-        stop(cell, timeout=START_FLOOR_S)
-        raise
+    cell, kids = _cell_at_rsi_on(tmp_path / "run")
     cell.kill()
     cell.communicate()
     deadline = time.time() + 15
-    while time.time() < deadline:
-        left = [p for p in children if Path(f"/proc/{p}").exists() and "zombie" not in _state(p)]
-        if not left:
-            break
+    while (left := alive(kids)) and time.time() < deadline:
         time.sleep(0.2)
     assert left == [], left
 
 
-def _state(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/status").read_text().split("State:")[1].split("\n")[0].lower()
-    except (OSError, IndexError):
-        return "zombie"

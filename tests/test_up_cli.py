@@ -13,7 +13,7 @@ import yaml
 
 from common.procs import free_port
 from hrc import plan, up
-from tests.procs import run, start, stop
+from tests.procs import alive, children, run, signal_and_collect, start, stop, until_exists
 
 # A start-up floor a loaded 2-core machine meets: with eight parallel workloads, importing `hrc`
 # alone took 14-24 s here (matplotlib is imported when the parser is built) and a cell ~60 s
@@ -39,21 +39,6 @@ def test_bad_drill_options_are_refused_by_the_parser(tmp_path: Path, bad: str) -
     assert len(res.stderr.strip().splitlines()) == 1, res.stderr
 
 
-def _children(pid: int) -> list[int]:
-    try:
-        return [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
-    except OSError:
-        return []
-
-
-def _running(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/status").read_text().split("State:")[1].split("\n")[0]
-    except (OSError, IndexError):
-        return False
-    return "zombie" not in state.lower()
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_the_cell_cleanly_with_a_summary_and_the_documented_code(
@@ -62,19 +47,14 @@ def test_a_signal_stops_the_cell_cleanly_with_a_summary_and_the_documented_code(
     cell = start("hrc", "up", "--scenario", "drag", "--out", str(out), "--summary", str(out / "s.json"),
                  "--no-plot")
     try:
-        deadline = time.monotonic() + START_FLOOR_S
-        while not (out / "go").exists() and time.monotonic() < deadline and cell.poll() is None:
-            time.sleep(0.1)
-        assert (out / "go").exists(), "the cell never started the robot"
+        assert until_exists(out / "go", cell, START_FLOOR_S), "the cell never started the robot"
         time.sleep(2.0)  # the robot cycles for a while
-        children = _children(cell.pid)
-        assert len(children) == 7, children  # router, sim and the five services
-        cell.send_signal(sig)
-        stdout, stderr = cell.communicate(timeout=120)
-    finally:
-        if cell.poll() is None:
-            cell.kill()
-            cell.communicate()
+        kids = children(cell.pid)
+        assert len(kids) == 7, kids  # router, sim and the five services
+    except AssertionError:
+        stop(cell)
+        raise
+    stdout, stderr = signal_and_collect(cell, sig)
     why = stdout + stderr
     assert cell.returncode == up.EXIT_SIGNAL_BASE + sig, why
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, why
@@ -84,7 +64,7 @@ def test_a_signal_stops_the_cell_cleanly_with_a_summary_and_the_documented_code(
     assert s["ran_s"] > 1.0 and s["cycles"] > 0 and s["replied_packets"] > 0, s
     assert s["rsi_timeouts"] == 0, s  # robot_gw went first, after the robot stand-in had stopped
     assert s["recording"] is not None and Path(s["recording"]).exists(), s
-    assert [p for p in children if _running(p)] == []
+    assert alive(kids) == []
 
 
 def _sim_configs(where: Path) -> Path:
@@ -170,21 +150,17 @@ def test_ctrl_c_while_the_cell_starts_stops_it_with_a_summary_and_no_process_lef
     cell = start("hrc", "up", "--scenario", "drag", "--out", str(out), "--summary", str(out / "s.json"),
                  "--no-plot")
     try:
-        deadline = time.monotonic() + START_FLOOR_S
-        while not (out / "logs" / "robot_gw.log").exists() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert (out / "logs" / "robot_gw.log").exists(), "hrc up never started the services"
-        children = _children(cell.pid)
-        cell.send_signal(signal.SIGINT)
-        stdout, stderr = cell.communicate(timeout=120)
-    finally:
-        if cell.poll() is None:
-            cell.kill()
-            cell.communicate()
+        assert until_exists(out / "logs" / "robot_gw.log", cell, START_FLOOR_S, every_s=0.02), \
+            "hrc up never started the services"
+        kids = children(cell.pid)
+    except AssertionError:
+        stop(cell)
+        raise
+    stdout, stderr = signal_and_collect(cell, signal.SIGINT)
     why = stdout + stderr
     assert cell.returncode == up.EXIT_SIGNAL_BASE + signal.SIGINT, why
     assert "Traceback" not in stderr, why
     s = json.loads((out / "s.json").read_text())
     assert s["stopped_by"] == "SIGINT" and s["ran_s"] is None, s  # the robot never started
     assert not (out / "go").exists()
-    assert [p for p in children if _running(p)] == []
+    assert alive(kids) == []

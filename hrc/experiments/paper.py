@@ -74,65 +74,37 @@ the paper claims nothing about it."""
 PROJECT_MODELS: tuple[str, ...] = ("guarded",)
 
 
+CLAIMS: tuple[tuple[str, str, float, str, str], ...] = (
+    # (claim, against, the paper's figure, our metric, how ours is measured)
+    ("acceleration-phase speed", "fixed", PAPER_ACCEL_SPEED_VS_FIXED, "accel_mean_speed_mps",
+     "mean |v| while the push ramps up"),
+    ("reversal dynamic efficiency", "fixed", PAPER_REVERSAL_EFFICIENCY_VS_FIXED, "reversal_mean_speed_mps",
+     "mean |v| while the reverse force acts"),
+    ("reversal dynamic efficiency (rise)", "fixed", PAPER_REVERSAL_EFFICIENCY_VS_FIXED,
+     "reversal_rise_time_s", "fixed / model time to 63.2 % of the fixed model's reverse speed, - 1"),
+    ("stopping time", "reference", PAPER_STOP_TIME_VS_REFERENCE, "stop_time_s",
+     "release until |v| stays below V_STOP"),
+    ("stopping time", "fixed", PAPER_STOP_TIME_VS_REFERENCE, "stop_time_s",
+     "the conclusion's 'at least 28.8 % ... compared to other models'"),
+)
+"""The paper's three claims as the comparisons that check them, in the order they are reported."""
+
+
 def claims(per_model: dict[str, dict[str, float | None]],
            subjects: tuple[str, ...] = SUBJECTS) -> list[Claim]:
     """The paper's three claims with our figures, for each subject model in the run."""
 
-    def rel(metric: str, a: str, b: str) -> float | None:
+    def ours(metric: str, a: str, b: str) -> float | None:
         if a not in per_model or b not in per_model:
             return None
+        if metric == "reversal_rise_time_s":  # a shorter rise is the gain: base / ours - 1
+            return _rise_efficiency(per_model[a][metric], per_model[b][metric])
         return metrics.relative_change(per_model[a][metric], per_model[b][metric])
 
-    out: list[Claim] = []
-    for who in (s for s in subjects if s in per_model):
-        rise = None
-        if "fixed" in per_model:
-            rise = _rise_efficiency(
-                per_model[who]["reversal_rise_time_s"], per_model["fixed"]["reversal_rise_time_s"]
-            )
-        out += [
-            Claim(
-                name="acceleration-phase speed",
-                comparison=f"{who} vs fixed",
-                paper=PAPER_ACCEL_SPEED_VS_FIXED,
-                ours=rel("accel_mean_speed_mps", who, "fixed"),
-                metric="accel_mean_speed_mps",
-                definition="mean |v| while the push ramps up",
-            ),
-            Claim(
-                name="reversal dynamic efficiency",
-                comparison=f"{who} vs fixed",
-                paper=PAPER_REVERSAL_EFFICIENCY_VS_FIXED,
-                ours=rel("reversal_mean_speed_mps", who, "fixed"),
-                metric="reversal_mean_speed_mps",
-                definition="mean |v| while the reverse force acts",
-            ),
-            Claim(
-                name="reversal dynamic efficiency (rise)",
-                comparison=f"{who} vs fixed",
-                paper=PAPER_REVERSAL_EFFICIENCY_VS_FIXED,
-                ours=rise,
-                metric="reversal_rise_time_s",
-                definition="fixed / model time to 63.2 % of the fixed model's reverse speed, - 1",
-            ),
-            Claim(
-                name="stopping time",
-                comparison=f"{who} vs reference",
-                paper=PAPER_STOP_TIME_VS_REFERENCE,
-                ours=rel("stop_time_s", who, "reference"),
-                metric="stop_time_s",
-                definition="release until |v| stays below V_STOP",
-            ),
-            Claim(
-                name="stopping time",
-                comparison=f"{who} vs fixed",
-                paper=PAPER_STOP_TIME_VS_REFERENCE,
-                ours=rel("stop_time_s", who, "fixed"),
-                metric="stop_time_s",
-                definition="the conclusion's 'at least 28.8 % ... compared to other models'",
-            ),
-        ]
-    return out
+    return [Claim(name=name, comparison=f"{who} vs {against}", paper=paper, ours=ours(metric, who, against),
+                  metric=metric, definition=definition)
+            for who in subjects if who in per_model
+            for name, against, paper, metric, definition in CLAIMS]
 
 
 def run(

@@ -36,13 +36,8 @@ EXIT_NOTHING = 3  # like hrc monitor: nothing of that cell (or on that key) was 
 COUNT = argcheck.number(0, 10**9, integer=True)  # how many messages or reports (0: no limit)
 
 
-def cell_arg(text: str) -> str:
-    """argparse type of --cell: one key chunk."""
-    try:
-        Keys(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
+cell_arg = argcheck.parsed_by(Keys)
+"""argparse type of --cell: one key chunk."""
 
 
 def full_key(keys: Keys, key: str) -> str:

@@ -6,7 +6,10 @@ from __future__ import annotations
 import msgspec
 from hypothesis import strategies as st
 
+from core.admittance import N_AXES, AdmittanceModel
 from core.params import ModelParams, cell_preset, paper_preset, unstable_preset
+
+ZERO = [0.0] * N_AXES
 
 PRESETS = st.sampled_from(["paper", "cell", "unstable"])
 DISCRETISATIONS = st.sampled_from(["zoh", "euler"])
@@ -31,6 +34,23 @@ def wrench_sequences(peak_x_n: float, max_size: int) -> st.SearchStrategy[list[t
 def hold_counts(most: int, max_size: int) -> st.SearchStrategy[list[int]]:
     """For each wrench of a sequence, how many cycles it is held (1 to ``most``)."""
     return st.lists(st.integers(min_value=1, max_value=most), min_size=1, max_size=max_size)
+
+
+def assert_coasts_to_rest(model: AdmittanceModel, wrenches: list, holds: list[int], n_free: int) -> None:
+    """Drive the model with the wrenches (each held its count of cycles), then release: for ``n_free``
+    force-free cycles no axis reverses or speeds up, and an axis at rest stays at rest."""
+    for w, n in zip(wrenches, holds, strict=False):
+        for _ in range(n):
+            model.step(w)
+    v_prev = model.state.v
+    for _ in range(n_free):
+        out = model.step(ZERO)
+        for j in range(N_AXES):
+            assert out.v[j] * v_prev[j] >= 0.0  # same sign or zero
+            assert abs(out.v[j]) <= abs(v_prev[j])  # and never faster
+            if v_prev[j] == 0.0:
+                assert out.v[j] == 0.0  # once at rest, stays at rest
+        v_prev = out.v
 
 
 def preset_params(preset: str, model: str, disc: str) -> ModelParams:

@@ -21,7 +21,14 @@ from core.admittance import (
     reference_law,
 )
 from core.params import AxisParams, ModelParams, TankParams, cell_preset, paper_preset
-from tests.laws import DISCRETISATIONS, PRESETS, hold_counts, preset_params, wrench_sequences
+from tests.laws import (
+    DISCRETISATIONS,
+    PRESETS,
+    assert_coasts_to_rest,
+    hold_counts,
+    preset_params,
+    wrench_sequences,
+)
 
 P = AxisParams()  # Table 1 in SI: m_d 150, b_d 120, b'_min 50, b'_max 180, l1 40, l2 10, |a|max 1.75
 TS = 0.004
@@ -297,16 +304,4 @@ def test_reference_damping_stays_between_its_targets(preset: str, disc: str, wre
 @given(st.sampled_from(MODELS), PRESETS, DISCRETISATIONS, wrench_seq, holds,
        st.integers(min_value=1, max_value=3000))
 def test_no_force_never_reverses_velocity(model_name, preset, disc, wrenches, ns, n_free) -> None:
-    model = make_model(preset_params(preset, model_name, disc))
-    for w, n in zip(wrenches, ns, strict=False):
-        for _ in range(n):
-            model.step(w)
-    v_prev = model.state.v
-    for _ in range(n_free):
-        out = model.step(ZERO)
-        for j in range(6):
-            assert out.v[j] * v_prev[j] >= 0.0  # same sign or zero
-            assert abs(out.v[j]) <= abs(v_prev[j])  # and never faster
-            if v_prev[j] == 0.0:
-                assert out.v[j] == 0.0  # once at rest, stays at rest
-        v_prev = out.v
+    assert_coasts_to_rest(make_model(preset_params(preset, model_name, disc)), wrenches, ns, n_free)

@@ -19,7 +19,14 @@ from core.params import (
     unstable_preset,
 )
 from sim import profiles
-from tests.laws import DISCRETISATIONS, PRESETS, hold_counts, preset_params, wrench_sequences
+from tests.laws import (
+    DISCRETISATIONS,
+    PRESETS,
+    assert_coasts_to_rest,
+    hold_counts,
+    preset_params,
+    wrench_sequences,
+)
 
 TS = 0.004
 ZERO = [0.0] * 6
@@ -80,16 +87,7 @@ def test_bounded_mass_finite_outputs_and_the_law_it_scales(preset: str, disc: st
 @settings(max_examples=25, deadline=None)
 @given(PRESETS, DISCRETISATIONS, wrench_seq, holds, st.integers(min_value=1, max_value=1500))
 def test_no_self_reversal_when_stopping(preset: str, disc: str, wrenches, ns, n_free: int) -> None:
-    model = make_model(_params(preset, disc))
-    for w, n in zip(wrenches, ns, strict=False):
-        for _ in range(n):
-            model.step(w)
-    v_prev = model.state.v
-    for _ in range(n_free):
-        out = model.step(ZERO)
-        for j in range(6):
-            assert out.v[j] * v_prev[j] >= 0.0 and abs(out.v[j]) <= abs(v_prev[j])
-        v_prev = out.v
+    assert_coasts_to_rest(make_model(_params(preset, disc)), wrenches, ns, n_free)
 
 
 @settings(max_examples=15, deadline=None)

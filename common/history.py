@@ -116,15 +116,19 @@ class LateJoiner:
                                                                           history=True))
         return self
 
+    def _admits(self, sample: zenoh.Sample, judge: Callable[[Source, int], bool]) -> bool:
+        """Whether the ledger's ``judge`` (live or cached) lets the sample through; one that names no
+        source publisher always passes."""
+        src = source_of(sample)
+        if src is None:
+            return True
+        with self._lock:
+            return judge(*src)
+
     def on_live(self, sample: zenoh.Sample) -> None:
         """Subscriber callback for the cell's keys."""
-        src = source_of(sample)
-        if src is not None:
-            with self._lock:
-                keep = self.ledger.live(*src)
-            if not keep:
-                return
-        self.push(sample)
+        if self._admits(sample, self.ledger.live):
+            self.push(sample)
 
     def on_cache_token(self, sample: zenoh.Sample) -> None:
         """A cache appeared (ask it for everything it holds) or went away (forget its publisher)."""
@@ -145,12 +149,8 @@ class LateJoiner:
         if sample is None:
             self.reply_errors += 1
             return
-        src = source_of(sample)
-        if src is not None:
-            with self._lock:
-                keep = self.ledger.cached(*src)
-            if not keep:
-                return
+        if not self._admits(sample, self.ledger.cached):
+            return
         if zenoh.KeyExpr(self.key_expr).intersects(zenoh.KeyExpr(str(sample.key_expr))):
             self.push(sample)
 

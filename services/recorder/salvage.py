@@ -13,7 +13,7 @@ import contextlib
 import io
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -44,23 +44,19 @@ class ScanResult:
     messages: int = 0
 
 
+_COPIED: dict[int, Callable[[ReadDataStream, int], McapRecord]] = {
+    Opcode.CHUNK: lambda s, _n: Chunk.read(s), Opcode.SCHEMA: lambda s, _n: Schema.read(s),
+    Opcode.CHANNEL: lambda s, _n: Channel.read(s), Opcode.MESSAGE: Message.read,
+    Opcode.METADATA: lambda s, _n: Metadata.read(s), Opcode.ATTACHMENT: lambda s, _n: Attachment.read(s),
+    Opcode.HEADER: lambda s, _n: Header.read(s),
+}
+"""The records salvage copies, each read from its body (and the body's length), by opcode; indexes,
+statistics and summary offsets are rebuilt by the writer, not copied."""
+
+
 def _read_body(opcode: int, body: bytes) -> McapRecord | None:
-    stream = ReadDataStream(io.BytesIO(body))
-    if opcode == Opcode.CHUNK:
-        return Chunk.read(stream)
-    if opcode == Opcode.SCHEMA:
-        return Schema.read(stream)
-    if opcode == Opcode.CHANNEL:
-        return Channel.read(stream)
-    if opcode == Opcode.MESSAGE:
-        return Message.read(stream, len(body))
-    if opcode == Opcode.METADATA:
-        return Metadata.read(stream)
-    if opcode == Opcode.ATTACHMENT:
-        return Attachment.read(stream)
-    if opcode == Opcode.HEADER:
-        return Header.read(stream)
-    return None  # indexes, statistics, summary offsets: rebuilt by the writer, not copied
+    read = _COPIED.get(opcode)
+    return None if read is None else read(ReadDataStream(io.BytesIO(body)), len(body))
 
 
 def scan(f: BinaryIO, result: ScanResult) -> Iterator[McapRecord]:

@@ -21,14 +21,7 @@ from core.admittance import (
     reference_law,
 )
 from core.params import AxisParams, ModelParams, TankParams, cell_preset, paper_preset
-from tests.laws import (
-    DISCRETISATIONS,
-    PRESETS,
-    assert_coasts_to_rest,
-    hold_counts,
-    preset_params,
-    wrench_sequences,
-)
+from tests import laws
 
 P = AxisParams()  # Table 1 in SI: m_d 150, b_d 120, b'_min 50, b'_max 180, l1 40, l2 10, |a|max 1.75
 TS = 0.004
@@ -253,14 +246,14 @@ def test_release_stops_and_rests() -> None:
 
 # --- properties of the laws over random force sequences ---------------------------------------------
 
-wrench_seq = wrench_sequences(120.0, 20)
-holds = hold_counts(150, 20)
+wrench_seq = laws.wrench_sequences(120.0, 20)
+holds = laws.hold_counts(150, 20)
 
 
 @settings(max_examples=60, deadline=None)
-@given(PRESETS, DISCRETISATIONS, wrench_seq, holds)
+@given(laws.PRESETS, laws.DISCRETISATIONS, wrench_seq, holds)
 def test_proposed_laws_stay_in_their_bands(preset: str, disc: str, wrenches, ns) -> None:
-    params = preset_params(preset, "proposed", disc)
+    params = laws.preset_params(preset, "proposed", disc)
     model = make_model(params)
     for w, n in zip(wrenches, ns, strict=False):
         for _ in range(n):
@@ -288,9 +281,9 @@ def test_proposed_laws_stay_in_their_bands(preset: str, disc: str, wrenches, ns)
 
 
 @settings(max_examples=40, deadline=None)
-@given(PRESETS, DISCRETISATIONS, wrench_seq, holds)
+@given(laws.PRESETS, laws.DISCRETISATIONS, wrench_seq, holds)
 def test_reference_damping_stays_between_its_targets(preset: str, disc: str, wrenches, ns) -> None:
-    params = preset_params(preset, "reference", disc)
+    params = laws.preset_params(preset, "reference", disc)
     model = make_model(params)
     for w, n in zip(wrenches, ns, strict=False):
         for _ in range(n):
@@ -301,7 +294,7 @@ def test_reference_damping_stays_between_its_targets(preset: str, disc: str, wre
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.sampled_from(MODELS), PRESETS, DISCRETISATIONS, wrench_seq, holds,
+@given(st.sampled_from(MODELS), laws.PRESETS, laws.DISCRETISATIONS, wrench_seq, holds,
        st.integers(min_value=1, max_value=3000))
 def test_no_force_never_reverses_velocity(model_name, preset, disc, wrenches, ns, n_free) -> None:
-    assert_coasts_to_rest(make_model(preset_params(preset, model_name, disc)), wrenches, ns, n_free)
+    laws.assert_coasts_to_rest(make_model(laws.preset_params(preset, model_name, disc)), wrenches, ns, n_free)

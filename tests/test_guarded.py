@@ -19,21 +19,14 @@ from core.params import (
     unstable_preset,
 )
 from sim import profiles
-from tests.laws import (
-    DISCRETISATIONS,
-    PRESETS,
-    assert_coasts_to_rest,
-    hold_counts,
-    preset_params,
-    wrench_sequences,
-)
+from tests import laws
 
 TS = 0.004
 ZERO = [0.0] * 6
 
 
 def _params(preset: str, disc: str) -> ModelParams:
-    return preset_params(preset, "guarded", disc)
+    return laws.preset_params(preset, "guarded", disc)
 
 
 def test_euler_guard_rests_instead_of_a_gamma_spike() -> None:
@@ -58,12 +51,12 @@ def test_euler_guard_rests_instead_of_a_gamma_spike() -> None:
     assert after.m == (axis.m_d,) * 6
 
 
-wrench_seq = wrench_sequences(150.0, 25)
-holds = hold_counts(120, 25)
+wrench_seq = laws.wrench_sequences(150.0, 25)
+holds = laws.hold_counts(120, 25)
 
 
 @settings(max_examples=30, deadline=None)
-@given(PRESETS, DISCRETISATIONS, wrench_seq, holds)
+@given(laws.PRESETS, laws.DISCRETISATIONS, wrench_seq, holds)
 def test_bounded_mass_finite_outputs_and_the_law_it_scales(preset: str, disc: str, wrenches, ns) -> None:
     params = _params(preset, disc)
     gp = params.guard
@@ -85,9 +78,9 @@ def test_bounded_mass_finite_outputs_and_the_law_it_scales(preset: str, disc: st
 
 
 @settings(max_examples=25, deadline=None)
-@given(PRESETS, DISCRETISATIONS, wrench_seq, holds, st.integers(min_value=1, max_value=1500))
+@given(laws.PRESETS, laws.DISCRETISATIONS, wrench_seq, holds, st.integers(min_value=1, max_value=1500))
 def test_no_self_reversal_when_stopping(preset: str, disc: str, wrenches, ns, n_free: int) -> None:
-    assert_coasts_to_rest(make_model(_params(preset, disc)), wrenches, ns, n_free)
+    laws.assert_coasts_to_rest(make_model(_params(preset, disc)), wrenches, ns, n_free)
 
 
 @settings(max_examples=15, deadline=None)
@@ -95,7 +88,7 @@ def test_no_self_reversal_when_stopping(preset: str, disc: str, wrenches, ns, n_
     st.floats(min_value=2.0, max_value=6.0),  # Hz: a coupled oscillation of the hand guiding band
     st.floats(min_value=25.0, max_value=60.0),  # N: its amplitude around a 40 N push
     st.floats(min_value=1.0, max_value=3.0),  # s: how long it lasts
-    DISCRETISATIONS,
+    laws.DISCRETISATIONS,
 )
 def test_oscillation_response_is_bounded_and_relaxes(hz: float, amp: float, lasts: float, disc: str) -> None:
     params = paper_preset("guarded", disc)

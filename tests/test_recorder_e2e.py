@@ -6,7 +6,9 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import msgspec
@@ -24,13 +26,26 @@ RATE_HZ = 300  # per message type: five types, 1500 messages/s in all
 KILL_LOSS_MAX_S = 0.25  # chunk_max_s 0.2 plus the writer's wake-up and delivery
 
 
-def test_sigterm_gives_a_whole_file_with_every_message(
-    cell: str, zenoh_endpoint: str, zenoh_client: zenoh.Session, tmp_path: Path
-) -> None:
-    keys = Keys(cell)
+@pytest.fixture
+def recorder(cell: str, zenoh_endpoint: str, zenoh_client: zenoh.Session,
+             tmp_path: Path) -> Iterator[subprocess.Popen]:
+    """A recorder writing under ``tmp_path/rec``, up (it answers its health query); a test stops it
+    itself to judge how it ended, and one it left running is stopped here."""
     proc = start_recorder(cell, zenoh_endpoint, tmp_path / "rec")
     try:
-        wait_health(zenoh_client, keys, "recorder", proc)
+        wait_health(zenoh_client, Keys(cell), "recorder", proc)
+        yield proc
+    finally:
+        if proc.poll() is None:
+            stop(proc)
+
+
+def test_sigterm_gives_a_whole_file_with_every_message(
+    cell: str, recorder: subprocess.Popen, zenoh_client: zenoh.Session, tmp_path: Path
+) -> None:
+    keys = Keys(cell)
+    proc = recorder
+    try:
         pub = DataflowPublisher(zenoh_client, keys, RATE_HZ)
         with service_presence(zenoh_client, keys, "testpub", HealthState("testpub")) as log:
             log("info", "publishing", rate_hz=RATE_HZ)
@@ -64,12 +79,11 @@ def test_sigterm_gives_a_whole_file_with_every_message(
 
 
 def test_kill_9_then_salvage_loses_at_most_a_quarter_second(
-    cell: str, zenoh_endpoint: str, zenoh_client: zenoh.Session, tmp_path: Path
+    cell: str, recorder: subprocess.Popen, zenoh_client: zenoh.Session, tmp_path: Path
 ) -> None:
     keys = Keys(cell)
-    proc = start_recorder(cell, zenoh_endpoint, tmp_path / "rec")
+    proc = recorder
     try:
-        wait_health(zenoh_client, keys, "recorder", proc)
         pub = DataflowPublisher(zenoh_client, keys, RATE_HZ)
         pub.run(2.0)
         kill_ns = time.time_ns()
@@ -117,12 +131,10 @@ def test_bad_config_is_refused_with_the_field(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "compresion" in proc.stderr
 
 
-def test_health_counts_messages(cell: str, zenoh_endpoint: str, zenoh_client: zenoh.Session,
-                                tmp_path: Path) -> None:
+def test_health_counts_messages(cell: str, recorder: subprocess.Popen, zenoh_client: zenoh.Session) -> None:
     keys = Keys(cell)
-    proc = start_recorder(cell, zenoh_endpoint, tmp_path / "rec")
+    proc = recorder
     try:
-        wait_health(zenoh_client, keys, "recorder", proc)
         pub = DataflowPublisher(zenoh_client, keys, RATE_HZ)
         pub.run(0.5)
         pub.close()

@@ -60,7 +60,7 @@ from common.messages import ApprovedCommand, Keys, Wrench, decoder
 from common.procs import child_env, free_port
 from core.units import NS_PER_MS, NS_PER_S
 from hrc import zenohcfg
-from services.recorder import iter_messages
+from recording import iter_messages
 
 WAIT_BUDGET_MS = 1.6  # robot_gw's default wait budget: 0.4 of the 4 ms cycle, from the packet's arrival
 RELAY_BUDGETS_MS = (1.6, 2.0, 3.6, 5.6)  # the wait budget; a cycle + budget: the fresh ratio's

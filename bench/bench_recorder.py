@@ -31,7 +31,7 @@ from common.bus import query_one, zenoh_config
 from common.messages import Keys, encode
 from common.procs import child_env, free_port
 from common.samples import messages_of_every_type
-from services.recorder import RecorderConfig, RecordingWriter, iter_messages
+from recording import FileSettings, RecordingWriter, iter_messages
 
 TYPES = 5  # the dataflow types: wrench, robot state, command, approved, safety status
 BATCH_S = 0.001  # the publisher paces itself in 1 ms batches
@@ -46,7 +46,7 @@ def bench_writer(n: int, compression: str) -> dict:
         for key, msg in messages_of_every_type(keys, seq, time.time_ns())[:TYPES]:
             payloads.append((key, encode(msg)))
     with tempfile.TemporaryDirectory() as d:
-        w = RecordingWriter(RecorderConfig(output_dir=d, compression=compression), "bench")
+        w = RecordingWriter(FileSettings(output_dir=d, compression=compression), "bench")
         t0 = time.perf_counter()
         for i, (key, data) in enumerate(payloads):
             w.write(key, data, time.time_ns())

@@ -24,7 +24,7 @@ from pathlib import Path
 from common.messages import DEFAULT_CELL, TYPE_BY_TOPIC
 from common.procs import child_env, source_root
 from core.units import NS_PER_S
-from services.recorder import iter_messages
+from recording import iter_messages
 
 GOAL_S = 0.25
 

@@ -39,6 +39,7 @@ COPY README.md ./
 COPY common ./common
 COPY core ./core
 COPY sim ./sim
+COPY recording ./recording
 COPY services ./services
 COPY hrc ./hrc
 RUN /opt/build/bin/pip wheel --no-cache-dir --no-index --find-links /wheels --no-deps --wheel-dir /wheels .

@@ -34,9 +34,9 @@ from common.config import ConfigError, from_mapping, read_mapping
 from common.messages import DEFAULT_CELL, SERVICES
 from common.runner import EXIT_OK, EXIT_REFUSED
 from hrc import zenohcfg
+from recording import scene_for
 from services.controller.config import ControllerConfig
 from services.recorder.config import RecorderConfig
-from services.recorder.scene import scene_for
 from services.robot_gw.config import RobotGwConfig
 from services.robot_gw.rsi import parse_rsi_config
 from services.safety_walls.config import SafetyConfig

@@ -3,7 +3,7 @@
 ``hrc foxglove --connect ENDPOINT --zenoh FILE --port PORT`` (or ``hrc up --foxglove PORT``) opens
 a read-only Zenoh session (the monitor's credentials: the access-control list lets it subscribe and
 ask for health, nothing else), and serves on ``ws://127.0.0.1:PORT`` the same channels, schemas and
-JSON as a recording (services.recorder.writer.Transcoder), the derived frame transforms and 3D scene
+JSON as a recording (recording.Transcoder), the derived frame transforms and 3D scene
 included. It never publishes into the cell: the server offers no client publishing, services or
 parameters, and the session only subscribes and queries health.
 
@@ -28,9 +28,7 @@ import zenoh
 from common.bus import Stopper, zenoh_config
 from common.messages import DEFAULT_CELL, Keys
 from hrc import argcheck, findcell
-from services.recorder.config import RecorderConfig
-from services.recorder.scene import SceneParams, load_scene
-from services.recorder.writer import Transcoder
+from recording import FileSettings, SceneParams, Transcoder, load_scene
 
 if TYPE_CHECKING:
     import foxglove  # imported when a view starts: every `hrc` command need not load it
@@ -45,7 +43,7 @@ class ChannelSink(Transcoder):
     """Transcoded records onto foxglove-sdk channels of one context, one channel per topic."""
 
     def __init__(self, cell: str, context: foxglove.Context, scene: SceneParams | None = None) -> None:
-        super().__init__(RecorderConfig(), cell, scene)
+        super().__init__(FileSettings(), cell, scene)
         self.context = context
         self.channels: dict[str, foxglove.Channel] = {}
 

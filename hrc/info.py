@@ -3,7 +3,7 @@
 Channels with their schema, message count and mean rate, the file's duration and start, whether it
 is whole (summary and footer: a clean stop) or was cut short (a killed recorder: salvage it), and
 whether it is a salvaged copy. A whole file is read from its summary; any other is scanned record by
-record (services.recorder.salvage.scan), so the counts are what can be read back.
+record (recording.scan), so the counts are what can be read back.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 
 from core.units import NS_PER_S
-from services.recorder.salvage import NotMcapError, ScanResult, scan
+from recording import NotMcapError, ScanResult, scan
 
 SALVAGED_SUFFIX = ".salvaged.mcap"
 SCAN_LIMIT_BYTES = 256 * 1024 * 1024  # whole files up to this size are read through for exact rates

@@ -91,7 +91,7 @@ def extract(messages: Iterable[tuple[str, bytes, int]], axis: int) -> Series:
 
 def read_recording(path: Path, axis: int) -> Series:
     """The plotted series of one recording file."""
-    from services.recorder import iter_messages
+    from recording import iter_messages
 
     wanted = {"hrc.Wrench", "hrc.MotionCommand", "hrc.RobotState"}
 

@@ -43,7 +43,7 @@ from common.messages import (
 )
 from core.units import NS_PER_S
 from hrc import argcheck
-from services.recorder import iter_messages
+from recording import iter_messages
 
 DEFAULT_CELL = "replay"
 DEFAULT_LISTEN = "tcp/127.0.0.1:7460"

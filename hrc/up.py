@@ -43,7 +43,7 @@ from hrc import argcheck, findcell, identify, motion_metrics, param, plan, progr
 from hrc.cellwatch import CellWatch
 from hrc.summary import RunFacts, build_summary, fault_effect, print_summary
 from hrc.supervise import Managed
-from services.recorder import salvage_unfinished
+from recording import salvage_unfinished
 from sim import cell as simcell
 
 READY_TIMEOUT_S = 30.0

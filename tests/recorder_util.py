@@ -18,7 +18,7 @@ from mcap.stream_reader import StreamReader
 from common.bus import declare_history_publisher, query_one
 from common.messages import Health, Keys, decode, encode
 from common.samples import messages_of_every_type
-from services.recorder.salvage import iter_messages
+from recording import iter_messages
 from tests.procs import start
 
 

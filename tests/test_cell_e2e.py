@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from core.limits import A_MAX_MPS2
-from services.recorder.salvage import iter_messages
+from recording import iter_messages
 from sim.cell import read_trace
 from tests.procs import run
 

@@ -20,10 +20,10 @@ from common.messages import SERVICES
 from core.params import MODEL_NAMES
 from hrc import plan, up
 from hrc.cli import build_parser
+from recording import scene_for
 from services.controller.config import ControllerConfig
 from services.controller.pipeline import ControllerCore
 from services.recorder.config import RecorderConfig
-from services.recorder.scene import scene_for
 from services.robot_gw.config import RobotGwConfig
 from services.robot_gw.shell import gate_params
 from services.safety_walls.config import SafetyConfig

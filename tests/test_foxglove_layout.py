@@ -20,7 +20,7 @@ def test_shipped_layout_is_the_generators_output() -> None:
 
 
 def test_every_plotted_path_exists_in_a_recording(tmp_path: Path) -> None:
-    from services.recorder import scene
+    from recording import scene
     from tests import test_foxglove_scene as t
 
     params, _ = scene.load_scene(t.SUPERVISOR_CONFIG)

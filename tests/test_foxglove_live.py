@@ -21,7 +21,7 @@ import zenoh
 
 from common.messages import Keys, RobotState, Wrench, encode
 from hrc.foxglove_live import LiveView
-from services.recorder.scene import load_scene
+from recording import load_scene
 from tests.conftest import REPO
 
 SUBPROTOCOL = "foxglove.sdk.v1"  # what foxglove-sdk 0.30 requires (the app speaks it)

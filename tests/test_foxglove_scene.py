@@ -21,10 +21,9 @@ from hypothesis import strategies as st
 
 from common.messages import Keys, MotionCommand, RobotState, SafetyStatus, Wrench, Zone, encode
 from core.frames import abc_to_matrix
-from services.recorder import scene
+from recording import RecordingWriter, scene
+from recording.foxglove_schemas import DEFS, FOXGLOVE_SCHEMAS
 from services.recorder.config import RecorderConfig
-from services.recorder.foxglove_schemas import DEFS, FOXGLOVE_SCHEMAS
-from services.recorder.writer import RecordingWriter
 from tests.conftest import REPO
 from tests.recorder_util import assert_valid_mcap
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from services.recorder import iter_messages
+from recording import iter_messages
 from tests.procs import run
 
 pytestmark = pytest.mark.slow

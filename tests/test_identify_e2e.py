@@ -16,7 +16,7 @@ import pytest
 
 from common.cell import load_cell
 from core.walls import orientation_coordinates
-from services.recorder.salvage import iter_messages
+from recording import iter_messages
 from tests.procs import run
 
 pytestmark = pytest.mark.slow

@@ -4,9 +4,11 @@ development-certificate script) and writes its runs under the current directory,
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
+import tomllib
 import zipfile
 from pathlib import Path
 
@@ -18,8 +20,18 @@ from hrc.cli import build_parser
 from tests.conftest import REPO
 
 WHEEL_TIMEOUT_S = 600.0  # a loaded 2-core machine builds the wheel in well under this
-IMAGE_SOURCES = ("pyproject.toml", "README.md", "common", "core", "sim", "services", "hrc")
+IMAGE_SOURCES = ("pyproject.toml", "README.md", "common", "core", "recording", "sim", "services", "hrc")
 """What deploy/Dockerfile copies into its build stage: the wheel is built from these alone."""
+
+
+def test_the_image_copies_every_package_the_wheel_includes() -> None:
+    """A package the wheel includes but the image does not copy is missing in the containers."""
+    copied = re.findall(r"^COPY (\S+) \./", (REPO / "deploy" / "Dockerfile").read_text(), flags=re.M)
+    include = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]["find"]
+    packages = {p.rstrip("*") for p in include["include"]}
+    assert sorted(copied) == sorted(IMAGE_SOURCES)
+    assert packages <= set(IMAGE_SOURCES), packages - set(IMAGE_SOURCES)
+    assert packages == {d.name for d in REPO.iterdir() if (d / "__init__.py").is_file()} - {"tests", "bench"}
 
 
 def test_hrc_up_writes_its_run_under_the_current_directory(tmp_path: Path, monkeypatch) -> None:

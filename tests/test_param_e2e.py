@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from common.cell import load_cell
-from services.recorder.salvage import iter_messages
+from recording import iter_messages
 from tests.procs import run, start
 
 pytestmark = pytest.mark.slow

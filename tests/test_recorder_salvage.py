@@ -11,9 +11,8 @@ from mcap.reader import make_reader
 
 from common.messages import Keys, encode
 from common.samples import messages_of_every_type
+from recording import NotMcapError, RecordingWriter, default_out, iter_messages, salvage
 from services.recorder.config import RecorderConfig
-from services.recorder.salvage import NotMcapError, default_out, iter_messages, salvage
-from services.recorder.writer import RecordingWriter
 from tests.procs import run
 from tests.recorder_util import assert_valid_mcap
 

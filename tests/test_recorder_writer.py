@@ -26,10 +26,8 @@ from common.messages import (
     encode,
 )
 from common.samples import messages_of_every_type
-from services.recorder import schemas
+from recording import RecordingWriter, salvage, schemas
 from services.recorder.config import RecorderConfig
-from services.recorder.salvage import salvage
-from services.recorder.writer import RecordingWriter
 from tests.recorder_util import assert_valid_mcap
 
 CELL = "wcell"
@@ -226,7 +224,7 @@ from pathlib import Path
 from common.messages import Keys, encode
 from common.samples import messages_of_every_type
 from services.recorder.config import RecorderConfig
-from services.recorder.writer import RecordingWriter
+from recording import RecordingWriter
 out, limit, n = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # past the limit a write fails (EFBIG), as ENOSPC would
 resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))

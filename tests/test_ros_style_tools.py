@@ -31,8 +31,8 @@ from common.messages import (
     encode,
 )
 from common.procs import free_port
+from recording import RecordingWriter
 from services.recorder.config import RecorderConfig
-from services.recorder.writer import RecordingWriter
 from tests.conftest import REPO
 from tests.procs import env
 

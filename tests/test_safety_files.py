@@ -9,7 +9,7 @@ import re
 from tests.conftest import REPO
 
 FOLDERS = ("core", "common", "services/sensor_gw", "services/controller", "services/safety_walls",
-           "services/robot_gw", "services/recorder", "deploy/zenoh", "deploy/config")
+           "services/robot_gw", "services/recorder", "recording", "deploy/zenoh", "deploy/config")
 KINDS = ("*.py", "*.json5", "*.yaml")
 
 

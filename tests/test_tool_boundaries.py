@@ -13,7 +13,7 @@ import pytest
 from tests.conftest import REPO
 
 BENCH = sorted((REPO / "bench").glob("*.py"))
-PACKAGES = ("common", "core", "sim", "services", "hrc", "bench", "tests")
+PACKAGES = ("common", "core", "recording", "sim", "services", "hrc", "bench", "tests")
 TWINS = ("def free_port", "def child_env", "NS_PER_S =", "MM_PER_M =", "MS_PER_NS =", "NS_PER_MS =")
 
 
@@ -78,12 +78,13 @@ def test_the_model_names_come_from_core_params() -> None:
 BELOW: dict[str, set[str]] = {
     "core": set(),  # the ground: the laws, the ramps, frames, payload, units and the vectors
     "common": {"core"},  # messages, config, the cell spec, the runner, the bus: built on core
+    "recording": {"core", "common"},  # the MCAP files: the recorder service's and the tools'
     "sim": {"core", "common"},  # the stand-ins never borrow the services they check
-    "services": {"core", "common"},
+    "services": {"core", "common", "recording"},
 }
 """Which of the project's own packages each layer may import (standard library and third-party
 packages aside): the layers of docs/ARCHITECTURE.md, checked file by file."""
-OURS = ("core", "common", "sim", "services", "hrc", "bench", "tests")
+OURS = ("core", "common", "recording", "sim", "services", "hrc", "bench", "tests")
 
 
 @pytest.mark.parametrize("layer", sorted(BELOW))

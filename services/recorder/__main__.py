@@ -18,11 +18,9 @@ import msgspec
 
 from common import runner
 from common.runner import EXIT_FAILED, EXIT_OK, EXIT_REFUSED, Launch, Policy, Refusal, Service
-from services.recorder import salvage as salvage_mod
+from recording import NotMcapError, RecordingWriter, default_out, salvage, scene_for
 from services.recorder.config import RecorderConfig
-from services.recorder.scene import scene_for
 from services.recorder.shell import RecorderShell
-from services.recorder.writer import RecordingWriter
 
 SERVICE = "recorder"
 PROG = "hrc-recorder"
@@ -63,10 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run_salvage(args: argparse.Namespace) -> int:
     """The ``salvage`` sub-command: print how many messages were recovered."""
-    out = args.out or salvage_mod.default_out(args.file)
+    out = args.out or default_out(args.file)
     try:
-        result = salvage_mod.salvage(args.file, out)
-    except (OSError, salvage_mod.NotMcapError, ValueError) as exc:
+        result = salvage(args.file, out)
+    except (OSError, NotMcapError, ValueError) as exc:
         print(f"salvage: {args.file}: {exc}", file=sys.stderr)
         return EXIT_REFUSED
     state = "file was whole" if result.complete else f"stopped at byte {result.stopped_at}: {result.reason}"

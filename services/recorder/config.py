@@ -1,4 +1,6 @@
-"""The recorder's configuration: where files go, how they rotate, how chunks are cut and compressed.
+"""The recorder's configuration: the recording's file settings (recording.FileSettings: where files
+go, how they rotate, how chunks are cut and compressed) and the service's own (its queue, health
+period, niceness, the scene's cell spec).
 
 Each field's description is in its type (the README table is generated from it:
 ``python -m common.configdoc``).
@@ -6,44 +8,20 @@ Each field's description is in its type (the README table is generated from it:
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import msgspec
 
-from core.units import MIB
-
-Compression = Literal["zstd", "lz4", "none"]
+from recording import FileSettings
 
 
 def _d(text: str, **bounds: Any) -> msgspec.Meta:
     return msgspec.Meta(description=text, **bounds)
 
 
-class RecorderConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
+class RecorderConfig(FileSettings, frozen=True, forbid_unknown_fields=True, kw_only=True):
     """Settings of ``services.recorder`` (YAML, every field optional)."""
 
-    output_dir: Annotated[str, _d(
-        "Folder the MCAP files are written to (created if missing); relative to the working directory."
-    )] = "recordings"
-    file_prefix: Annotated[str, _d(
-        "File names are <file_prefix>_<cell>_<UTC start>_<index>.mcap.",
-        pattern=r"^[A-Za-z0-9_\-]+$", min_length=1, max_length=64)] = "hrc"
-    rotate_bytes: Annotated[int, _d(
-        "Start a new file once this one holds at least this many bytes (checked at each chunk close, so a "
-        "file may pass it by up to one chunk; 0: never by size). Bytes.",
-        ge=0)] = 1024 * MIB
-    rotate_s: Annotated[float, _d(
-        "Start a new file once this one is this old (0: never by time). Seconds.", ge=0.0)] = 3600.0
-    chunk_bytes: Annotated[int, _d(
-        "Close a chunk once its uncompressed records reach this size. Bytes.",
-        ge=4096, le=64 * MIB)] = 1 * MIB
-    chunk_max_s: Annotated[float, _d(
-        "Close a chunk, and flush the file to the OS, once its oldest message is this old: the most a "
-        "kill -9 can lose (plus the writer's wake-up period). Seconds.", gt=0.0, le=5.0)] = 0.2
-    compression: Annotated[Compression, _d(
-        "Chunk compression: zstd (smaller), lz4 (cheaper CPU) or none.")] = "zstd"
-    fsync: Annotated[bool, _d(
-        "Also fsync(2) the file at every chunk close (survives power loss, costs disk latency).")] = False
     queue_max: Annotated[int, _d(
         "Samples waiting for the writer thread; beyond this they are dropped and counted. Messages.",
         ge=100, le=10_000_000)] = 500_000
@@ -53,12 +31,6 @@ class RecorderConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw
     nice: Annotated[int, _d(
         "Niceness added to the process at start (lower priority than the control path; 0: unchanged).",
         ge=0, le=19)] = 10
-    keep_undecodable: Annotated[bool, _d(
-        "Keep undecodable payloads, base64 in the raw channel (False: count and drop them).")] = True
-    foxglove: Annotated[bool, _d(
-        "Also write Foxglove's well-known types derived from the messages (frame transforms, the 3D "
-        "scene) on channels under hrc/<cell>/foxglove/; the cell's own messages are recorded as ever."
-    )] = True
     scene_from: Annotated[str, _d(
         "The cell spec, for the walls, payload and sensor mount of the 3D scene; a relative path is "
         "taken from this config's folder; empty or a missing file: a scene without walls.")] = "cell.yaml"

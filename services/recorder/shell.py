@@ -1,7 +1,7 @@
 """The recorder's shell: Zenoh callbacks into a bounded deque, one writer thread into MCAP files.
 
 Zenoh callbacks only append to a bounded deque (a full deque drops and counts, it never blocks
-the cell); one writer thread drains it into :class:`services.recorder.writer.RecordingWriter`.
+the cell); one writer thread drains it into :class:`recording.RecordingWriter`.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import zenoh
 from common.bus import HealthState
 from common.history import LateJoiner
 from common.runner import Service
+from recording import RecordingWriter, recording_summary
 from services.recorder.config import RecorderConfig
-from services.recorder.writer import RecordingWriter, recording_summary
 
 SAMPLE, ALIVE, GONE = 0, 1, 2
 WAKE_S = 0.05  # the writer thread drains the queue this often (one wake-up per batch, not per

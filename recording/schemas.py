@@ -35,7 +35,7 @@ from common.messages import (
     Wrench,
 )
 from core.identify_report import IdentifyReport
-from services.recorder.foxglove_schemas import DRAFT, FOXGLOVE_SCHEMAS, object_schema
+from recording.foxglove_schemas import DRAFT, FOXGLOVE_SCHEMAS, object_schema
 
 SCHEMA_ENCODING = "jsonschema"
 MESSAGE_ENCODING = "json"

@@ -10,7 +10,7 @@ uncompressed records reach ``chunk_bytes`` or when its oldest message is ``chunk
 is ``mcap.writer.Writer.flush()``: the compressed Chunk record and its MessageIndex records are
 written, then the Python buffer is flushed to the OS (and fsync'ed if configured). A kill -9 loses
 only the chunk still open, i.e. at most ``chunk_max_s`` plus one wake-up period of messages; a
-salvage (services.recorder.salvage) rewrites everything up to there as a valid file.
+salvage (recording.salvage) rewrites everything up to there as a valid file.
 
 A full disk (or any failed write): the file is cut back to its last whole chunk (a truncate needs no
 space), so it stays salvageable; the writer stops writing, counts what it could not write
@@ -39,9 +39,9 @@ from mcap.writer import CompressionType, Writer
 
 from common.messages import TYPE_BY_TOPIC, Health, decode_any, decoder
 from core.units import NS_PER_S
-from services.recorder import schemas
-from services.recorder.config import RecorderConfig
-from services.recorder.scene import SceneDeriver, SceneParams
+from recording import schemas
+from recording.scene import SceneDeriver, SceneParams
+from recording.settings import FileSettings
 
 UINT32_MASK = 0xFFFF_FFFF  # MCAP's Message.sequence is a uint32; the full seq stays in the JSON
 RECORD_OVERHEAD = 31  # bytes of an MCAP Message record besides its data (opcode, length, header)
@@ -88,7 +88,7 @@ class Transcoder:
     (:meth:`_wants`).
     """
 
-    def __init__(self, config: RecorderConfig, cell: str, scene: SceneParams | None = None) -> None:
+    def __init__(self, config: FileSettings, cell: str, scene: SceneParams | None = None) -> None:
         self.config = config
         self.cell = cell
         self.prefix = f"hrc/{cell}/"
@@ -98,7 +98,7 @@ class Transcoder:
         self._schemas = schemas.all_schemas()
         self._schema_bytes = {name: schemas.schema_bytes(s) for name, s in self._schemas.items()}
         self._routes: dict[str, _Route] = {}
-        # Foxglove's transforms and 3D scene, derived from the messages (services.recorder.scene)
+        # Foxglove's transforms and 3D scene, derived from the messages (recording.scene)
         self._scene = SceneDeriver(scene or SceneParams()) if config.foxglove else None
 
     def write(self, key: str, payload: bytes, recv_ns: int) -> None:
@@ -251,7 +251,7 @@ class RecordingWriter(Transcoder):
 
     def __init__(
         self,
-        config: RecorderConfig,
+        config: FileSettings,
         cell: str,
         *,
         clock: Callable[[], float] = time.monotonic,

@@ -311,10 +311,10 @@ def process_times() -> dict[int, tuple[int, str]]:
 
 def role_of(cmd: str) -> str:
     """A short name for one of this run's processes."""
-    names = ("bench_cell.py probe", "relay.py", "sim.cell", "hrc.router", "sensor_gw", "controller",
+    names = ("bench_cell.py probe", "relay.py", "sim.cell", "hrc.cell.router", "sensor_gw", "controller",
              "safety_walls", "robot_gw", "recorder", "hrc up", "bench_cell")
     short = {"hrc up": "hrc_up", "relay.py": "relay", "bench_cell.py probe": "probe", "bench_cell": "bench",
-             "hrc.router": "routers(cell+relay)"}
+             "hrc.cell.router": "routers(cell+relay)"}
     for name in names:
         if name in cmd:
             return short.get(name, name)
@@ -392,7 +392,8 @@ def run_cell(args: argparse.Namespace, run_dir: Path) -> dict:
     logs = run_dir / "bench-logs"
     logs.mkdir(parents=True, exist_ok=True)
     router_log = (logs / "router.log").open("w")
-    router = subprocess.Popen([sys.executable, "-m", "hrc.router", "--zenoh", str(zconf[zenohcfg.ROUTER]),
+    router = subprocess.Popen([sys.executable, "-m", "hrc.cell.router",
+                               "--zenoh", str(zconf[zenohcfg.ROUTER]),
                                "--listen", endpoint], cwd=REPO, env=env, stdout=router_log, stderr=router_log)
     probe = relay = None
     go = run_dir / "go"

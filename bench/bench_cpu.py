@@ -137,7 +137,7 @@ def run_cell(args: argparse.Namespace, work: Path) -> dict:
         time.sleep(args.warmup)
         pids = {s: find(f"services.{s} ", str(run_dir)) for s in SERVICES}
         pids["standins"] = find("sim.cell", str(run_dir))
-        pids["router"] = find("hrc.router", str(run_dir))
+        pids["router"] = find("hrc.cell.router", str(run_dir))
         missing = [r for r, p in pids.items() if p is None]
         if missing:
             raise RuntimeError(f"not found: {missing}")

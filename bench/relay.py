@@ -4,7 +4,7 @@ Command: ``.venv/bin/python -m bench.relay chain --duration 60 [--out FILE.json]
 (bench.bench_cell runs it next to the cell; alone it prints its figures).
 
 The chain mirrors the cell's dataflow with the cell's Zenoh settings (common.bus.zenoh_config,
-peers connected through an hrc.router of their own, inline callbacks, express publishers at
+peers connected through an hrc.cell.router of their own, inline callbacks, express publishers at
 Priority.REAL_TIME, SCHED_FIFO through common.bus.enter_realtime at the services' priorities):
 
   origin (robot_gw's part, FIFO 40) --RobotState--> "controller" relay (FIFO 36)
@@ -267,7 +267,7 @@ def run_chain(args: argparse.Namespace) -> int:
     log = (work / "relay.log").open("w")
     stopper = bus.Stopper().install()
     try:
-        procs.append(subprocess.Popen([sys.executable, "-m", "hrc.router", "--listen", endpoint],
+        procs.append(subprocess.Popen([sys.executable, "-m", "hrc.cell.router", "--listen", endpoint],
                                       cwd=REPO, env=env, stdout=log, stderr=log))
         time.sleep(0.3)
         for role in ("supervisor", "controller"):

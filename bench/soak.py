@@ -33,7 +33,7 @@ KIB = 1024
 GOAL_MB_PER_H = 1.0
 STOP_GRACE_S = 60.0  # after the scenario: hrc up stops the cell, writes the summary
 ROLES = {  # the module in a process's command line -> its name in the report
-    "hrc.router": "router", "sim.cell": "sim", "services.robot_gw": "robot_gw",
+    "hrc.cell.router": "router", "sim.cell": "sim", "services.robot_gw": "robot_gw",
     "services.sensor_gw": "sensor_gw", "services.controller": "controller",
     "services.safety_walls": "safety_walls", "services.recorder": "recorder",
 }

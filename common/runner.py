@@ -38,7 +38,7 @@ E = TypeVar("E")
 
 EXIT_OK = 0
 EXIT_FAILED = 1  # the service ran but its work failed (e.g. the recorder could not write)
-EXIT_REFUSED = 2  # a refused config or command line (argparse's code too): hrc.supervise never restarts it
+EXIT_REFUSED = 2  # a refused config or command line (argparse's code too): hrc up never restarts it
 
 GcPolicy = Literal["default", "freeze", "manual"]
 LINK_TIMEOUT_S = 5.0  # no Zenoh link this long after the session opened: said in the log and health

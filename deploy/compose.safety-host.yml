@@ -39,7 +39,7 @@ services:
       - --listen
       - tls/${HRC_CELL_IP:?set HRC_CELL_IP to this host's address on the cell network}:${HRC_SAFETY_WALLS_PORT:-7453}
     healthcheck:
-      test: ["CMD", "python", "-m", "hrc.health", "safety_walls", "--cell", "${HRC_CELL:-cell1}",
+      test: ["CMD", "python", "-m", "hrc.tools.health", "safety_walls", "--cell", "${HRC_CELL:-cell1}",
              "--zenoh", "/etc/hrc/zenoh/monitor.json5", "--connect", "tls/${HRC_ROUTER_HOST}:7447"]
       interval: 5s
       timeout: 10s  # as the cell host's (docker-compose.yml, x-health)

@@ -103,7 +103,7 @@ services:
       - ${HRC_SENSOR_HTTP_PORT:-80}
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "hrc.health", "sensor_gw", "--cell", "${HRC_CELL:-cell1}",
+      test: ["CMD", "python", "-m", "hrc.tools.health", "sensor_gw", "--cell", "${HRC_CELL:-cell1}",
              "--zenoh", "/etc/hrc/zenoh/monitor.json5"]
 
   controller:
@@ -122,7 +122,7 @@ services:
       - tls/${HRC_CELL_IP:-127.0.0.1}:${HRC_CONTROLLER_PORT:-7452}
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "hrc.health", "controller", "--cell", "${HRC_CELL:-cell1}",
+      test: ["CMD", "python", "-m", "hrc.tools.health", "controller", "--cell", "${HRC_CELL:-cell1}",
              "--zenoh", "/etc/hrc/zenoh/monitor.json5"]
 
   safety_walls:
@@ -141,7 +141,7 @@ services:
       - tls/${HRC_CELL_IP:-127.0.0.1}:${HRC_SAFETY_WALLS_PORT:-7453}
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "hrc.health", "safety_walls", "--cell", "${HRC_CELL:-cell1}",
+      test: ["CMD", "python", "-m", "hrc.tools.health", "safety_walls", "--cell", "${HRC_CELL:-cell1}",
              "--zenoh", "/etc/hrc/zenoh/monitor.json5"]
 
   robot_gw:
@@ -162,7 +162,7 @@ services:
       - ${HRC_RSI_BIND:-192.168.1.25:49152}
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "hrc.health", "robot_gw", "--cell", "${HRC_CELL:-cell1}",
+      test: ["CMD", "python", "-m", "hrc.tools.health", "robot_gw", "--cell", "${HRC_CELL:-cell1}",
              "--zenoh", "/etc/hrc/zenoh/monitor.json5"]
 
   recorder:
@@ -186,7 +186,7 @@ services:
       - recordings:/var/lib/hrc/recordings
     healthcheck:
       <<: *health
-      test: ["CMD", "python", "-m", "hrc.health", "recorder", "--cell", "${HRC_CELL:-cell1}",
+      test: ["CMD", "python", "-m", "hrc.tools.health", "recorder", "--cell", "${HRC_CELL:-cell1}",
              "--zenoh", "/etc/hrc/zenoh/monitor.json5"]
 
   # The KUKA controller, the ATI sensor and the operator, simulated (profile `sim` only). The sensor
@@ -222,7 +222,7 @@ services:
       - --go-file
       - /var/lib/hrc/sim/go
     healthcheck:
-      test: ["CMD", "python", "-m", "hrc.probe", "--http",
+      test: ["CMD", "python", "-m", "hrc.cell.probe", "--http",
              "http://127.0.0.1:${HRC_SENSOR_HTTP_PORT:-49202}/netftapi2.xml"]
       interval: 1s
       timeout: 2s
@@ -246,7 +246,7 @@ services:
         condition: service_healthy
       recorder:
         condition: service_healthy
-    command: ["python", "-m", "hrc.probe", "--go", "/var/lib/hrc/sim/go", "--hold", "3"]
+    command: ["python", "-m", "hrc.cell.probe", "--go", "/var/lib/hrc/sim/go", "--hold", "3"]
 
 volumes:
   recordings:

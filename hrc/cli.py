@@ -1,4 +1,4 @@
-"""The umbrella command ``hrc``: one sub-command per module under hrc/ (experiment, plot, ...).
+"""The umbrella command ``hrc``: one sub-command per module under hrc/cell, hrc/tools, hrc/experiments.
 
 Each sub-command module exposes ``register(subparsers)`` that adds its parser and sets
 ``func(args) -> int``; modules not yet present are simply not offered.
@@ -14,9 +14,12 @@ import sys
 
 from hrc.argcheck import OneLineParser
 
-SUBCOMMANDS: tuple[str, ...] = ("up", "experiment", "monitor", "plot", "health", "foxglove_live", "topic",
-                                "info", "replay", "kuka_files", "check", "param")
-"""Modules under hrc/ that register a sub-command (the command's name is the module's choice)."""
+SUBCOMMANDS: tuple[str, ...] = (
+    "cell.up", "experiments.command", "tools.monitor", "tools.plot", "tools.health", "tools.foxglove_live",
+    "tools.topic", "tools.info", "tools.replay", "cell.kuka_files", "cell.check", "tools.param",
+)
+"""Modules under hrc/ that register a sub-command (the command's name is the module's choice):
+running a cell (cell/), watching one (tools/), the offline studies (experiments/)."""
 DISTRIBUTION = "hrc-admittance"
 
 

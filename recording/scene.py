@@ -7,7 +7,7 @@ boxes in ``base`` (outer box amber, red while an axis is beyond its outer wall),
 box at its centre of mass in ``tool``, and two arrows at the flange in ``base``: the measured force
 minus the payload's weight (core.payload, when the payload is known; else the raw reading) and
 the commanded velocity. Raw messages are untouched: these are extra channels under
-``hrc/<cell>/foxglove/``, which :mod:`hrc.replay` never puts back on the bus.
+``hrc/<cell>/foxglove/``, which :mod:`hrc.tools.replay` never puts back on the bus.
 """
 
 from __future__ import annotations

@@ -83,7 +83,7 @@ class _Route:
 class Transcoder:
     """The cell's payloads as (topic, schema, JSON) records, the Foxglove ones derived beside them.
 
-    Shared by the MCAP writer and the live Foxglove server (hrc.foxglove_live): a subclass says
+    Shared by the MCAP writer and the live Foxglove server (hrc.tools.foxglove_live): a subclass says
     where records go (:meth:`_add`) and, to save the JSON work, which topics are wanted
     (:meth:`_wants`).
     """

@@ -186,7 +186,7 @@ ZENOH_IMAGE=$(sed -n 's/^ *image: \(eclipse\/zenoh:[^ ]*\).*/\1/p' "$REPO/deploy
 if docker image inspect "$ZENOH_IMAGE" >/dev/null 2>&1 || timeout 60 docker pull -q "$ZENOH_IMAGE" >/dev/null 2>&1; then
   say "router: $ZENOH_IMAGE"
 else
-  say "router: $IMAGE running python -m hrc.router (deploy/overrides/router-image.yml; $ZENOH_IMAGE cannot be pulled)"
+  say "router: $IMAGE running python -m hrc.cell.router (deploy/overrides/router-image.yml; $ZENOH_IMAGE cannot be pulled)"
   FILES+=(-f "$REPO/deploy/overrides/router-image.yml")
 fi
 

@@ -25,7 +25,7 @@ pytestmark = pytest.mark.slow
 # at all, it asks for a floor a loaded 2-core machine always meets (a pipeline that is broken, not
 # slow, gives 0 %).
 ON_TIME_FLOOR = 0.3
-# Problems that say the cell did not work (hrc/summary.py), as opposed to what a loaded machine's
+# Problems that say the cell did not work (hrc/cell/summary.py), as opposed to what a loaded machine's
 # scheduling alone can cause: timing, the sensor's silences, a recorder's writer falling behind
 FUNCTIONAL_PROBLEMS = {"health", "refused", "crash", "restart", "rsi_timeout", "no_report", "no_cycles",
                        "input"}

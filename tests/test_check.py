@@ -17,8 +17,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from common.messages import SERVICES
-from hrc import check as chk
-from hrc import up, zenohcfg
+from hrc import zenohcfg
+from hrc.cell import check as chk
+from hrc.cell import up
 from hrc.cli import build_parser
 from hrc.cli import main as hrc_main
 from tests import procs

@@ -2,7 +2,7 @@
 in a service's YAML is refused with the place it lives now.
 
 "Every shipped config": deploy/config/*.yaml, the files the compose files hand to each process, and
-what ``hrc up`` writes for a simulated run (hrc/plan.py sim_config_data, through hrc/up.py's
+what ``hrc up`` writes for a simulated run (hrc/cell/plan.py sim_config_data, through hrc/cell/up.py's
 write_configs), for every model.
 """
 
@@ -18,7 +18,7 @@ from common.cell import CELL_FILE, CellConfig, CellSpec, load_cell, load_service
 from common.config import ConfigError
 from common.messages import SERVICES
 from core.params import MODEL_NAMES
-from hrc import plan, up
+from hrc.cell import plan, up
 from hrc.cli import build_parser
 from recording import scene_for
 from services.controller.config import ControllerConfig

@@ -119,8 +119,8 @@ def test_every_command_exists_answers_help_and_knows_its_options() -> None:
             assert opt in res.stdout, f"{where}: {' '.join(key)} has no option {opt}"
         seen.add(key)
     assert {("services." + s,) for s in SERVICES} <= seen
-    assert ("hrc.health",) in seen and ("sim.cell",) in seen and ("hrc", "monitor") in seen
-    assert ("hrc.router",) in seen and ("hrc.probe",) in seen  # the router from our image
+    assert ("hrc.tools.health",) in seen and ("sim.cell",) in seen and ("hrc", "monitor") in seen
+    assert ("hrc.cell.router",) in seen and ("hrc.cell.probe",) in seen  # the router from our image
 
 
 def test_the_no_rtprio_overrides_reset_every_rtprio_limit_and_keep_only_sys_nice() -> None:
@@ -176,7 +176,7 @@ def test_the_router_override_runs_the_same_config_and_checks_the_port_it_listens
     listen = json.loads(re.sub(r"^\s*//.*$", "", (DEPLOY / "zenoh" / "router.json5").read_text(), flags=re.M))
     port = listen["listen"]["endpoints"][0].rsplit(":", 1)[1]
     test = router["healthcheck"]["test"][1:]
-    assert test[:4] == ["python", "-m", "hrc.probe", "--tcp"] and test[4].endswith(f":{port}")
+    assert test[:4] == ["python", "-m", "hrc.cell.probe", "--tcp"] and test[4].endswith(f":{port}")
 
 
 def mounted_files() -> set[Path]:

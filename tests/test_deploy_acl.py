@@ -28,7 +28,7 @@ pytestmark = pytest.mark.slow
 # Under attack: five rogue processes (two forging 500 messages/s over TLS) share the machine's 2 cores
 # with the cell; the >= 99 % figure without them is bench/RESULTS.md's, not a timed test.
 ON_TIME_FLOOR_UNDER_ATTACK = 0.30  # commands flow at all: a floor a loaded machine always meets
-# problems that say the cell did not work, not what load alone causes (hrc/summary.py's kinds)
+# problems that say the cell did not work, not what load alone causes (hrc/cell/summary.py's kinds)
 FUNCTIONAL_PROBLEMS = {"health", "refused", "crash", "restart", "rsi_timeout", "no_report", "no_cycles",
                        "input"}
 STEP_EPS_MM = 1e-9

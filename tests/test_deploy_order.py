@@ -26,7 +26,7 @@ _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::?([-?])([^}]*))?\}")
 # sensor_gw exits 3 without the sensor's calibration page (services/sensor_gw/shell.py,
 # obtain_calibration); with profile sim that page is the stand-in's, i.e. `sim` healthy.
 NEEDS_TO_RUN = {"sim": {"sensor_gw": {"sim"}}, "real": {}}
-# What a service's healthcheck needs besides the service itself: every `hrc.health` check asks over
+# What a service's healthcheck needs besides the service itself: every `hrc.tools.health` check asks over
 # the router; sensor_gw is ok only while records stream (health.ok = streaming), which in the sim
 # profile needs the stand-in running.
 NEEDS_FOR_HEALTH = {"sim": {"sensor_gw": {"sim"}}, "real": {}}

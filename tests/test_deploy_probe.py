@@ -1,4 +1,4 @@
-"""hrc.probe --tcp, the healthcheck of the router made from this project's image
+"""hrc.cell.probe --tcp, the healthcheck of the router made from this project's image
 (deploy/overrides/router-image.yml): exit 0 only while the port accepts connections."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from tests.procs import REPO, env
 
 
 def probe(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "hrc.probe", *args], cwd=REPO, env=env(),
+    return subprocess.run([sys.executable, "-m", "hrc.cell.probe", *args], cwd=REPO, env=env(),
                           capture_output=True, text=True, timeout=30)
 
 

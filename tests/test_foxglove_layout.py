@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 
 from common.messages import Keys
-from hrc import foxglove_layout
+from hrc.tools import foxglove_layout
 from tests.conftest import REPO
 from tests.test_foxglove_scene import write_cell
 
@@ -16,7 +16,7 @@ SHIPPED = REPO / "deploy" / "foxglove" / "hrc-cell.json"
 
 
 def test_shipped_layout_is_the_generators_output() -> None:
-    assert SHIPPED.read_text() == foxglove_layout.render("cell1"), "run: python -m hrc.foxglove_layout"
+    assert SHIPPED.read_text() == foxglove_layout.render("cell1"), "run: python -m hrc.tools.foxglove_layout"
 
 
 def test_every_plotted_path_exists_in_a_recording(tmp_path: Path) -> None:

@@ -20,7 +20,7 @@ import websockets
 import zenoh
 
 from common.messages import Keys, RobotState, Wrench, encode
-from hrc.foxglove_live import LiveView
+from hrc.tools.foxglove_live import LiveView
 from recording import load_scene
 from tests.conftest import REPO
 

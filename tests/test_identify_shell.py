@@ -1,4 +1,4 @@
-"""hrc up's side of the identification (hrc/identify.py) and the stand-in's --payload, without a cell."""
+"""hrc up's side of the identification (hrc/cell/identify.py) and the stand-in's --payload, without a cell."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import yaml
 from common.cell import CellSpec, load_cell
 from common.config import ConfigError
 from core.identify_report import IdentifyReport
-from hrc import identify, plan
-from hrc.up import write_configs
+from hrc.cell import identify, plan
+from hrc.cell.up import write_configs
 from sim.cell import parse_payload
 
 TS = 0.004

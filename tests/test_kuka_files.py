@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from common.cell import CELL_FILE, load_service
 from common.messages import Keys
 from common.procs import free_port
-from hrc import kuka_files
+from hrc.cell import kuka_files
 from hrc.cli import main as hrc_main
 from services.robot_gw.config import RobotGwConfig
 from services.robot_gw.rsi import parse_rsi_config

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from core.limits import A_MAX_MPS2
-from hrc.motion_metrics import commanded_accel
+from hrc.cell.motion_metrics import commanded_accel
 from sim.cell import read_trace
 from tests.test_cell_e2e import ACCEL_TOLERANCE, hrc_up
 

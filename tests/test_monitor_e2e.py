@@ -14,7 +14,7 @@ import pytest
 from common.messages import SERVICES, Intention
 from common.procs import free_port
 from core.vectors import AXES
-from hrc import monitor as hrc_monitor
+from hrc.tools import monitor as hrc_monitor
 from tests.procs import alive, children, run, start, stop, until_exists
 
 pytestmark = pytest.mark.slow

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hrc.motion_metrics import motion_figures
+from hrc.cell.motion_metrics import motion_figures
 
 TS = 0.004
 
@@ -46,7 +46,7 @@ def test_pullback_delay_is_from_the_pull_to_1_mm_off_the_furthest_point() -> Non
 
 
 def test_braking_after_a_fault_ignores_a_late_replys_zero_step() -> None:
-    from hrc.motion_metrics import braking_after
+    from hrc.cell.motion_metrics import braking_after
 
     a = 2.0 * TS * TS * 1000.0  # mm: one ramp step
     steps = [0.4] * 50 + [0.0] + [0.4] * 2 + [0.4 - a * k for k in range(1, 13)] + [0.0] * 30

@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from common import procs
-from hrc import up, zenohcfg
+from hrc import zenohcfg
+from hrc.cell import up
 from hrc.cli import build_parser
 from tests.conftest import REPO
 

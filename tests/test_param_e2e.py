@@ -30,7 +30,7 @@ WAIT_S = 120.0  # a ceiling for the background request, not a floor
 
 def test_a_damping_change_during_a_drag_is_accepted_recorded_and_bumpless(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    cmd = " ".join([sys.executable, "-m", "hrc.param", "set", "--run", str(out), "controller",
+    cmd = " ".join([sys.executable, "-m", "hrc.tools.param", "set", "--run", str(out), "controller",
                     "translation.b_d", "160"])
     rc_file = f"{out}/set.rc"
     # the drag pushes from 0.5 s to 8 s; the set at 2 s: the robot is moving by then, and the
@@ -46,10 +46,11 @@ def test_a_damping_change_during_a_drag_is_accepted_recorded_and_bumpless(tmp_pa
             time.sleep(0.2)
         assert (out / "set.rc").exists(), "the background hrc param set never finished"
         assert (out / "set.rc").read_text().strip() == "0", (out / "set.log").read_text()
-        monitor = run("hrc.param", "set", "--run", str(out), "--identity", "monitor", "controller",
+        monitor = run("hrc.tools.param", "set", "--run", str(out), "--identity", "monitor", "controller",
                       "translation.b_d", "170", timeout=150)
-        bad = run("hrc.param", "set", "--run", str(out), "controller", "translation.b_d", "5000", timeout=150)
-        got = run("hrc.param", "get", "--run", str(out), "controller", "translation.b_d", timeout=150)
+        bad = run("hrc.tools.param", "set", "--run", str(out), "controller", "translation.b_d", "5000",
+                  timeout=150)
+        got = run("hrc.tools.param", "get", "--run", str(out), "controller", "translation.b_d", timeout=150)
         listed = run("hrc", "param", "list", "--run", str(out), "controller", timeout=150)
         up.send_signal(signal.SIGTERM)  # done: the cell stops as at the end of a run, summary written
     finally:

@@ -13,9 +13,9 @@ from common.config import ConfigError
 from common.messages import RobotState, Wrench
 from core.params import ModelSettings, cell_preset
 from core.payload import PayloadParams
-from hrc import plan
-from hrc.param import persist
-from hrc.up import write_configs
+from hrc.cell import plan
+from hrc.cell.up import write_configs
+from hrc.tools.param import persist
 from services.controller import params
 from services.controller.config import ControllerConfig
 from services.controller.pipeline import ControllerCore

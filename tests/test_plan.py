@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from common.messages import SERVICES
-from hrc import plan
+from hrc.cell import plan
 from hrc.cli import build_parser
 
 PORTS = plan.Ports(router=7000, rsi=7001, rdt=7002, http=7003)

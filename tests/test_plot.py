@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from core.vectors import AXES
-from hrc.plot import extract
+from hrc.tools.plot import extract
 
 
 def _states(abcs: list[tuple[float, float, float]]) -> list[tuple[str, bytes, int]]:
@@ -49,7 +49,7 @@ def test_a_translation_axis_is_the_pose_itself() -> None:
 def test_rx_of_a_tilt_run_is_the_robots_turn_about_base_x_in_its_own_trace(tmp_path: Path) -> None:
     import numpy as np
 
-    from hrc.plot import read_recording
+    from hrc.tools.plot import read_recording
     from sim.cell import read_trace
     from sim.physics import kuka_matrix
     from tests.procs import run

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from common.messages import SERVICES, Health
-from hrc import summary
-from hrc.summary import RunFacts, build_summary
+from hrc.cell import summary
+from hrc.cell.summary import RunFacts, build_summary
 
 CYCLES = 10_000
 
@@ -174,7 +174,7 @@ def test_the_cycle_checks_start_up_window_is_not_a_timing_problem_but_a_mismatch
 
 def test_a_heartbeat_gap_is_attributed_to_whoever_missed_the_beats() -> None:
     from common.messages import SafetyStatus
-    from hrc.cellwatch import heartbeat_gap
+    from hrc.cell.cellwatch import heartbeat_gap
 
     def beat(seq: int, t: float, epoch: int = 7) -> SafetyStatus:
         return SafetyStatus(seq=seq, stamp_ns=round(t * 1e9), ok=True, latched=False, epoch=epoch)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from hrc import up
+from hrc.cell import up
 from tests.procs import run
 
 START_FLOOR_S = 180.0  # importing hrc on a loaded 2-core machine (tests/test_up_cli.py)

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from common.procs import free_port
-from hrc import plan, up
+from hrc.cell import plan, up
 from tests.procs import alive, children, run, signal_and_collect, start, stop, until_exists
 
 # A start-up floor a loaded 2-core machine meets: with eight parallel workloads, importing `hrc`

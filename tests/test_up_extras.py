@@ -19,7 +19,7 @@ import pytest
 import zenoh
 
 from common.messages import Health, Keys, RobotState, encode
-from hrc import progress
+from hrc.cell import progress
 from hrc.cli import build_parser
 from sim import cell as simcell
 

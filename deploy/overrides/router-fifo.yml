@@ -13,4 +13,4 @@ services:
     user: "0:0"
     cap_drop: [ALL]
     cap_add: [SYS_NICE]
-    command: ["chrt", "--fifo", "20", "python", "-m", "hrc.router", "--zenoh", "/etc/hrc/zenoh/router.json5"]
+    command: ["chrt", "--fifo", "20", "python", "-m", "hrc.cell.router", "--zenoh", "/etc/hrc/zenoh/router.json5"]

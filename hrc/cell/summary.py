@@ -486,7 +486,7 @@ def print_summary(s: dict) -> None:
         t.add_row("wall events", "; ".join(f"{w['axis']} {w['zone']} at {w['t_s']:.1f} s" for w in walls[:6]))
     if s["restarts"]:
         t.add_row("restarts", ", ".join(f"{k} x{v}" for k, v in s["restarts"].items()))
-    from hrc.identify import rows as identify_rows  # --scenario identify
+    from hrc.cell.identify import rows as identify_rows  # --scenario identify
 
     for what, figure in identify_rows(s):
         t.add_row(what, figure)

@@ -14,7 +14,7 @@ import zenoh
 from common.bus import undeclare
 from common.messages import Keys, SafetyStatus, Zone, decode_or_none
 from core.units import NS_PER_S
-from hrc.summary import HEARTBEAT_GAP_S
+from hrc.cell.summary import HEARTBEAT_GAP_S
 
 
 def heartbeat_gap(last: tuple[float, SafetyStatus], st: SafetyStatus, now: float) -> dict | None:

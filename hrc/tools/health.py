@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``hrc health`` and ``python -m hrc.health``."""
+    """The options of ``hrc health`` and ``python -m hrc.tools.health``."""
     p.add_argument("service", nargs="?", choices=SERVICES, help="the service to ask")
     p.add_argument("--service", dest="service_opt", choices=SERVICES, help="same as the positional SERVICE")
     p.add_argument("--cell", default=None,
@@ -85,8 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m hrc.health``."""
-    p = argparse.ArgumentParser(prog="python -m hrc.health", description=__doc__.splitlines()[0])
+    """Entry point of ``python -m hrc.tools.health``."""
+    p = argparse.ArgumentParser(prog="python -m hrc.tools.health", description=__doc__.splitlines()[0])
     add_arguments(p)
     return _func(p.parse_args(argv))
 

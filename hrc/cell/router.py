@@ -1,4 +1,4 @@
-"""An embedded Zenoh router (``python -m hrc.router``): the cell's hub when no zenohd is installed.
+"""An embedded Zenoh router (``python -m hrc.cell.router``): the cell's hub when no zenohd is installed.
 
 The Python binding runs as a router with the same json5 configuration a zenohd would take, so the
 embedded default and a production router enforce the same settings.
@@ -16,7 +16,7 @@ from common.bus import Stopper, zenoh_config
 
 def main(argv: list[str] | None = None) -> int:
     """Run a Zenoh router until SIGTERM or SIGINT."""
-    parser = argparse.ArgumentParser(prog="python -m hrc.router", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m hrc.cell.router", description=__doc__.splitlines()[0])
     parser.add_argument("--zenoh", metavar="FILE", help="router configuration (json5)")
     parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                         help="endpoint to listen on (default tcp/127.0.0.1:7447)")

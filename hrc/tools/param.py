@@ -187,7 +187,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hrc.param``: the same command without the umbrella's other sub-commands (faster)."""
+    """``python -m hrc.tools.param``: the same command without the umbrella's other sub-commands (faster)."""
     ap = argparse.ArgumentParser(prog="hrc")
     register(ap.add_subparsers(dest="command", required=True))
     args = ap.parse_args(["param", *(sys.argv[1:] if argv is None else argv)])

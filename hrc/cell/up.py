@@ -4,7 +4,7 @@ Starts an embedded Zenoh router, the hardware stand-ins (KUKA, ATI, operator) an
 services as separate processes, restarts any that crash (with back-off), runs a scenario, stops
 everything cleanly and prints a summary a person can read (and, with --summary, JSON).
 
-What runs is decided in hrc/plan.py, what the run's figures mean in hrc/summary.py; this module
+What runs is decided in hrc/cell/plan.py, what the run's figures mean in hrc/cell/summary.py; this module
 carries the plan out and watches the cell while it runs.
 
 Ctrl-C (SIGINT) and SIGTERM stop the cell the same way the end of the scenario does: every process
@@ -39,10 +39,12 @@ from common.messages import DEFAULT_CELL, SERVICES, Health, Keys
 from common.procs import child_env, source_root
 from core.params import MODEL_NAMES
 from core.vectors import AXES
-from hrc import argcheck, findcell, identify, motion_metrics, param, plan, progress, zenohcfg
-from hrc.cellwatch import CellWatch
-from hrc.summary import RunFacts, build_summary, fault_effect, print_summary
-from hrc.supervise import Managed
+from hrc import argcheck, findcell, zenohcfg
+from hrc.cell import identify, motion_metrics, plan, progress
+from hrc.cell.cellwatch import CellWatch
+from hrc.cell.summary import RunFacts, build_summary, fault_effect, print_summary
+from hrc.cell.supervise import Managed
+from hrc.tools import param
 from recording import salvage_unfinished
 from sim import cell as simcell
 
@@ -467,7 +469,7 @@ def summarise(cell: Cell, elapsed: float) -> dict:
     rec_dir = Path(chosen).resolve() if chosen else recorder_dir(p.configs.get("recorder"))
     ev = cell.proc_events()
     gw = cell.health.get("robot_gw")
-    extra: dict = {}  # fresh_ratio, stalls, commanded acceleration, braking (hrc/motion_metrics.py)
+    extra: dict = {}  # fresh_ratio, stalls, commanded acceleration, braking (hrc/cell/motion_metrics.py)
     motion_metrics.add_to_summary(extra, p.run_dir, dict(gw.counters) if gw else {}, sim_report,
                                   ts=p.spec.cycle.cycle_s)
     motion = extra.pop("motion", {})
@@ -545,7 +547,7 @@ def recorder_dir(config: Path | None) -> Path:
     """Where the recorder writes: its config's output_dir, relative to the working directory it
     shares with hrc up (the default when the config cannot be read: the recorder refuses it anyway)."""
     from common.config import ConfigError, load
-    from services.recorder import RecorderConfig
+    from services.recorder.config import RecorderConfig
 
     try:
         out = load(config, RecorderConfig).output_dir
@@ -569,7 +571,7 @@ PLOT_AXES = {"tilt": ("rx", "rz")}  # the axes a scenario moves (tilt turns the 
 def draw_plot(summary: dict, args: argparse.Namespace) -> None:
     """The recording's figure beside the summary; a failure is a problem, not a crash."""
     try:
-        from hrc.plot import draw, read_recording
+        from hrc.tools.plot import draw, read_recording
 
         pngs = []
         for i, axis in enumerate(PLOT_AXES.get(args.scenario, ("x",))):

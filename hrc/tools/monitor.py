@@ -52,7 +52,7 @@ from common.messages import (
 from core.units import MS_PER_S, NS_PER_MS, NS_PER_S
 from core.vectors import AXES
 from hrc import argcheck, findcell
-from hrc.topic import cell_arg
+from hrc.tools.topic import cell_arg
 
 RATE_WINDOW_S = 2.0
 SPEED_STATES = 25  # robot/state samples the speed is taken over (0.1 s at 4 ms)

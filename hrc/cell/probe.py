@@ -1,4 +1,4 @@
-"""``python -m hrc.probe``: the small steps compose needs to start the cell in order.
+"""``python -m hrc.cell.probe``: the small steps compose needs to start the cell in order.
 
 - ``--http URL``: exit 0 once URL answers 200 (the stand-in sensor's calibration page is served), so
   that sensor_gw, which refuses to start without it, waits for it (the sim's healthcheck);
@@ -61,7 +61,7 @@ def go(path: Path, hold_s: float) -> tuple[bool, str]:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; exit 0 on success, 1 otherwise, 2 for a bad command line."""
-    ap = argparse.ArgumentParser(prog="python -m hrc.probe", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m hrc.cell.probe", description=__doc__.splitlines()[0])
     what = ap.add_mutually_exclusive_group(required=True)
     what.add_argument("--http", metavar="URL", help="exit 0 if URL answers 200")
     what.add_argument("--tcp", metavar="HOST:PORT", help="exit 0 if a TCP connection to HOST:PORT opens")

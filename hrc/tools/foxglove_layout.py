@@ -1,4 +1,4 @@
-"""The Foxglove layout of a cell: ``python -m hrc.foxglove_layout [--cell NAME] > layout.json``.
+"""The Foxglove layout of a cell: ``python -m hrc.tools.foxglove_layout [--cell NAME] > layout.json``.
 
 deploy/foxglove/hrc-cell.json is this module's output for cell ``cell1`` (tests/test_foxglove_layout.py
 checks it), so the topics it names cannot drift from the recording's. Panels: the 3D scene (frame
@@ -92,7 +92,8 @@ def render(cell: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Print the layout for ``--cell``."""
-    ap = argparse.ArgumentParser(prog="python -m hrc.foxglove_layout", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m hrc.tools.foxglove_layout",
+                                 description=__doc__.splitlines()[0])
     ap.add_argument("--cell", default=DEFAULT_CELL)
     args = ap.parse_args(argv)
     sys.stdout.write(render(Keys(args.cell).cell))

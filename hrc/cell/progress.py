@@ -156,7 +156,7 @@ class RunExtras:
             say(f"hrc up: watch it: {line}")  # type: ignore[operator]
         port = getattr(args, "foxglove", None)
         if port is not None:
-            from hrc import foxglove_live
+            from hrc.tools import foxglove_live
 
             try:
                 self.live = foxglove_live.start(session, keys.cell, port, scene_from)

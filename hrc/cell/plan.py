@@ -1,6 +1,6 @@
 """``hrc up``'s plan: from its arguments to the processes, configs and fault drills of one run.
 
-Pure: nothing here starts a process or opens a session. The run loop (hrc/up.py) takes a Plan and
+Pure: nothing here starts a process or opens a session. The run loop (hrc/cell/up.py) takes a Plan and
 carries it out; tests can read a Plan without running anything. The order in which services start
 and stop is written here once.
 """
@@ -22,8 +22,8 @@ from common.messages import SERVICES
 from common.procs import free_port, python_argv
 from core.params import ModelSettings
 from core.units import MM_PER_M
-from hrc import identify
 from hrc.argcheck import parsed_by
+from hrc.cell import identify
 from sim import cell as simcell
 from sim import profiles
 
@@ -213,7 +213,7 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
         from hrc import zenohcfg
 
         extra = [a for e in router_listen for a in ("--listen", e)]
-        procs.append(ProcSpec("router", python_argv("hrc.router", "--zenoh", str(zconf[zenohcfg.ROUTER]),
+        procs.append(ProcSpec("router", python_argv("hrc.cell.router", "--zenoh", str(zconf[zenohcfg.ROUTER]),
                                                     "--listen", endpoint, *extra)))
     if sim:
         procs.append(ProcSpec("sim", python_argv(

@@ -22,7 +22,7 @@ from hrc.cell import plan, up
 from hrc.cli import build_parser
 from recording import scene_for
 from services.controller.config import ControllerConfig
-from services.controller.pipeline import ControllerCore
+from services.controller.shell import core_params
 from services.recorder.config import RecorderConfig
 from services.robot_gw.config import RobotGwConfig
 from services.robot_gw.shell import gate_params
@@ -50,15 +50,15 @@ def assert_agree(spec: CellSpec, cfgs: dict[str, object], folder: Path) -> None:
         assert cfgs[s].cell == spec, s  # type: ignore[attr-defined]
     gw = gate_params(cfgs["robot_gw"])  # type: ignore[arg-type]
     sw = supervisor_params(cfgs["safety_walls"])  # type: ignore[arg-type]
-    ctl = ControllerCore(cfgs["controller"])  # type: ignore[arg-type]
+    ctl = core_params(cfgs["controller"])  # type: ignore[arg-type]
     cycle, limits = spec.cycle, spec.limits
-    assert gw.cycle_s == sw.cycle_s == ctl.config.model.cycle_s == cycle.cycle_s
+    assert gw.cycle_s == sw.cycle_s == ctl.model.cycle_s == cycle.cycle_s
     assert gw.ipoc_per_cycle == cycle.ipoc_per_cycle
     assert gw.a_max == sw.a_max == limits.a_max
     assert gw.rot_a_max == sw.rot_a_max == limits.rot_a_max
     assert sw.speed == limits.speed and sw.horizon_cycles == limits.horizon_cycles
     assert sw.payload == ctl.payload == spec.payload and spec.payload is not None
-    assert sw.mount == spec.mount and sw.walls == spec.walls
+    assert sw.mount == spec.mount and sw.walls == spec.walls and ctl.mount_abc == spec.mount.abc
     scene, warning = scene_for(cfgs["recorder"].scene_from, folder / "recorder.yaml")  # type: ignore[attr-defined]
     assert warning == "" and scene.walls == spec.walls and scene.payload == spec.payload
     assert scene.mount_abc == spec.mount.abc

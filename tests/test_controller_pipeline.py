@@ -14,6 +14,7 @@ from core.frames import abc_to_matrix
 from core.payload import PayloadParams, wrench_of_payload
 from services.controller.config import ControllerConfig
 from services.controller.pipeline import ControllerCore
+from services.controller.shell import core_params
 
 MS = 1_000_000
 PAYLOAD = PayloadParams(mass=40.0, com=(0.9, 0.0, 0.1))
@@ -35,7 +36,7 @@ def state(abc: tuple = (0.0, 0.0, 0.0)) -> RobotState:
 @settings(max_examples=40, deadline=None)
 @given(abc=st.tuples(*[st.floats(-1.2, 1.2)] * 3), push=st.floats(15.0, 60.0))
 def test_only_the_human_push_moves_the_model(abc: tuple, push: float) -> None:
-    core = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    core = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     w = reading(abc, (push, 0.0, 0.0))
     for _ in range(50):
         out, used = core.step(state(abc), w, 1 * MS)
@@ -46,7 +47,7 @@ def test_only_the_human_push_moves_the_model(abc: tuple, push: float) -> None:
 
 
 def test_load_alone_does_not_move_the_robot_at_any_pose() -> None:
-    core = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    core = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     for abc in [(0.0, 0.0, 0.0), (0.5, -0.4, 1.0), (math.pi / 2, 0.3, -0.7)]:
         for _ in range(100):
             out, _ = core.step(state(abc), reading(abc, (0.0, 0.0, 0.0)), 1 * MS)
@@ -54,7 +55,7 @@ def test_load_alone_does_not_move_the_robot_at_any_pose() -> None:
 
 
 def test_stale_or_invalid_wrench_counts_as_no_force() -> None:
-    core = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    core = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     push = reading((0.0, 0.0, 0.0), (40.0, 0.0, 0.0))
     for _ in range(100):
         core.step(state(), push, 1 * MS)
@@ -72,7 +73,7 @@ def test_stale_or_invalid_wrench_counts_as_no_force() -> None:
 
 def test_disabled_axes_get_no_force() -> None:
     cfg = ControllerConfig(cell=CellSpec(payload=PAYLOAD), axes_enabled=(False, True, True, True, True, True))
-    core = ControllerCore(cfg)
+    core = ControllerCore(core_params(cfg))
     out, _ = core.step(state(), reading((0.0, 0.0, 0.0), (50.0, 0.0, 0.0)), 1 * MS)
     assert out.f[0] == 0.0 and out.v[0] == 0.0
 
@@ -94,34 +95,34 @@ def _drag(core: ControllerCore, cycles: int, executed=None, gain=(1.0,) * 6) -> 
 def test_the_model_follows_a_robot_held_at_the_wall_and_the_paper_preset_does_not() -> None:
     from core.params import paper_preset
 
-    held = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    held = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     _drag(held, 200, executed=lambda d: (0.0,) * 6)  # pushing, but the robot does not move
     assert abs(held.model.state.v[0]) < 0.002  # no wind-up: the model restarts from rest each cycle
     assert held.followed > 100
 
-    free = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    free = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     _drag(free, 200)
     assert free.model.state.v[0] > 0.03 and free.followed == 0  # executed as proposed: nothing to follow
 
     cfg = ControllerConfig(cell=CellSpec(payload=PAYLOAD), model=paper_preset("proposed"))
-    open_loop = ControllerCore(cfg)
+    open_loop = ControllerCore(core_params(cfg))
     _drag(open_loop, 200, executed=lambda d: (0.0,) * 6)
     assert open_loop.model.state.v[0] > 0.03 and open_loop.followed == 0  # the paper's open scheme
 
 
 def test_the_walls_attenuation_is_not_followed_but_a_cap_under_it_is() -> None:
-    walled = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    walled = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     gain = (0.3, 1.0, 1.0, 1.0, 1.0, 1.0)
     _drag(walled, 200, executed=lambda d: (d[0] * 0.3, *d[1:]), gain=gain)  # eq. 12 only
     assert walled.followed == 0 and walled.model.state.v[0] > 0.03
-    capped = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    capped = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     _drag(capped, 200, executed=lambda d: (min(d[0], 1e-5) * 0.3, *d[1:]), gain=gain)  # and a cap
     assert capped.followed > 0 and capped.model.state.v[0] < 0.005  # 2.5 mm/s plus one cycle
 
 
 def test_once_the_push_stops_the_model_takes_the_robots_speed_in_the_band() -> None:
     """No wind-up at the wall: released (or pulled) in the band, the model's outward speed is the robot's."""
-    core = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    core = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     gain = (0.1, 1.0, 1.0, 1.0, 1.0, 1.0)
     s = _drag(core, 200, executed=lambda d: (d[0] * 0.1, *d[1:]), gain=gain)
     v_free = core.model.state.v[0]
@@ -136,7 +137,7 @@ def test_once_the_push_stops_the_model_takes_the_robots_speed_in_the_band() -> N
 
 def test_a_horizon_step_executed_a_cycle_late_is_not_a_change_to_follow() -> None:
     """A one-cycle pipeline: the robot executes each step one cycle after the model made it."""
-    core = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    core = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     w = reading((0.0, 0.0, 0.0), (40.0, 0.0, 0.0))
     steps: dict[int, tuple] = {}
     for k in range(200):
@@ -147,7 +148,7 @@ def test_a_horizon_step_executed_a_cycle_late_is_not_a_change_to_follow() -> Non
                        last_step_source=src if src in steps else 0)
         out, _ = core.step(s, w, 1 * MS)
         steps[ipoc] = tuple(out.delta)
-    free = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD)))
+    free = ControllerCore(core_params(ControllerConfig(cell=CellSpec(payload=PAYLOAD))))
     _drag(free, 200)
     # not held back: only the very first cycles, where the robot really had not moved yet, are followed
     assert core.followed <= 2 * 6

@@ -19,6 +19,7 @@ from hrc.tools.param import persist
 from services.controller import params
 from services.controller.config import ControllerConfig
 from services.controller.pipeline import ControllerCore
+from services.controller.shell import core_params
 
 MS = 1_000_000
 PAYLOAD = PayloadParams(mass=0.0, com=(0.0, 0.0, 0.0))  # nothing on the sensor: the push is the reading
@@ -66,7 +67,8 @@ def test_every_blend_of_two_valid_laws_is_valid(b1: float, b2: float, m2: float,
 
 def run_drag(new_b: float | None, push: float, blend: bool = True) -> np.ndarray:
     """The controller's commanded x steps under a steady push, b_d changed at cycle 300."""
-    core = ControllerCore(ControllerConfig(cell=CellSpec(payload=PAYLOAD), model=cell_preset("fixed")))
+    cfg = ControllerConfig(cell=CellSpec(payload=PAYLOAD), model=cell_preset("fixed"))
+    core = ControllerCore(core_params(cfg))
     w = Wrench(seq=1, stamp_ns=1, force=(push, 0.0, 0.0), torque=(0.0, 0.0, 0.0), valid=True)
     steps = []
     for k in range(600):

@@ -27,6 +27,7 @@ from core.payload import PayloadParams, external_wrench, wrench_of_payload
 from core.walls import orientation_coordinates
 from services.controller import pipeline
 from services.controller.config import ControllerConfig
+from services.controller.shell import core_params
 from sim import cell, physics, profiles, settle
 
 G = physics.STANDARD_GRAVITY_MPS2
@@ -122,7 +123,7 @@ def test_the_controller_recovers_the_operators_push_from_the_stand_ins_reading(
     mine, theirs = both(mass, c, (1.5, -2.0, 0.5), (0.1, 0.2, -0.3))
     reading = physics.sensor_reading(pose, mine, mount, f_b, t_b)
     spec = CellSpec(payload=theirs, mount=SensorMount(abc=mount))
-    core = pipeline.ControllerCore(ControllerConfig(cell=spec))
+    core = pipeline.ControllerCore(core_params(ControllerConfig(cell=spec)))
     state = RobotState(seq=1, stamp_ns=0, ipoc=4, pose=(1.0, 0.0, 1.0, *pose))
     w = core.human_wrench(state, Wrench(seq=1, stamp_ns=0, force=reading[0:3], torque=reading[3:6],
                                         valid=True), 0)
@@ -187,7 +188,7 @@ def closed_loop(profile: profiles.AnyProfile, config: ControllerConfig,
     """The controller's real core against the stand-in's physics and an ideal robot, in process:
     pose -> stand-in reading -> ControllerCore -> base-frame increment -> pose. The trace rows are
     settle.TRACE_COLUMNS."""
-    core = pipeline.ControllerCore(config)
+    core = pipeline.ControllerCore(core_params(config))
     ts = config.model.cycle_s
     pos = np.array(cell.START_POSE[0:3]) / 1000.0
     rot = scipy_kuka(np.radians(cell.START_POSE[3:6]))

@@ -22,6 +22,8 @@ from __future__ import annotations
 import math
 from collections import deque
 
+import msgspec
+
 from common.messages import ParamChange, RobotState, Vec6, Wrench, out_of_range
 from core.admittance import AdmittanceModel, StepOut, make_model
 from core.frames import abc_to_matrix
@@ -30,7 +32,6 @@ from core.payload import PayloadParams, external_wrench, wrench_of_payload
 from core.sensorcheck import ForceLimits, Liveness, first_over_limit
 from core.units import NS_PER_S
 from services.controller import params
-from services.controller.config import ControllerConfig
 
 NO_FORCE: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 KEPT_STEPS = 16  # own steps remembered by IPOC, to compare with what robot_gw reports it executed
@@ -39,31 +40,44 @@ FOLLOW_REL = 0.02  # or this share of the model's own step
 GAIN_ZERO = 1e-3  # a wall gain below this: the wall stopped the axis (beyond the outer wall)
 
 
+class CoreParams(msgspec.Struct, frozen=True, kw_only=True):
+    """What the controller's rule reads, built once at start from its config and the cell spec
+    (services.controller.shell.core_params); no defaults of its own, so no second source of a limit."""
+
+    model: ModelParams  # the law; its period is the cell's cycle
+    payload: PayloadParams  # the cell spec's load, compensated before the law
+    mount_abc: tuple[float, float, float]  # the sensor frame in the tool frame (cell spec), rad
+    axes_enabled: tuple[bool, ...]  # x y z rx ry rz the model may move
+    wrench_timeout_s: float  # an older wrench is no force
+    overload_force: float  # N, external, on any record since the last cycle: no force
+    overload_torque: float  # N m, the same for torque
+    frozen_after_s: float  # unchanging valid samples this long: frozen data, no force
+    frozen_tolerance: float  # N, N m: how far values may move and still count as unchanged
+
+
 class ControllerCore:
     """One admittance model plus the frame and payload handling in front of it."""
 
-    def __init__(self, config: ControllerConfig) -> None:
-        self.config = config
-        if config.cell.payload is None:  # ControllerConfig refuses this already; the rule says so too
-            raise ValueError("the controller needs the cell spec's payload")
-        self.payload: PayloadParams = config.cell.payload
-        self.model: AdmittanceModel = make_model(config.model)
-        self._mount = abc_to_matrix(config.cell.mount.abc)
-        self._mask = tuple(1.0 if on else 0.0 for on in config.axes_enabled)
+    def __init__(self, cfg: CoreParams) -> None:
+        self.params = cfg
+        self.payload: PayloadParams = cfg.payload
+        self.model: AdmittanceModel = make_model(cfg.model)
+        self._mount = abc_to_matrix(cfg.mount_abc)
+        self._mask = tuple(1.0 if on else 0.0 for on in cfg.axes_enabled)
         self.no_force_cycles = 0
         self.followed = 0  # axis-cycles where the model was set to what the robot executed
-        self._deadband = tuple(a.deadband for a in config.model.axes)
+        self._deadband = tuple(a.deadband for a in cfg.model.axes)
         self._steps: deque[tuple[int, tuple[float, ...]]] = deque(maxlen=KEPT_STEPS)
-        self.liveness = Liveness(config.frozen_after_s, config.frozen_tolerance)
-        self.limits = ForceLimits(force=config.overload_force, torque=config.overload_torque)
+        self.liveness = Liveness(cfg.frozen_after_s, cfg.frozen_tolerance)
+        self.limits = ForceLimits(force=cfg.overload_force, torque=cfg.overload_torque)
         self.overload = ""  # why a record since the last cycle was an overload ('' : none)
         self.overload_cycles = 0
         self.frozen_cycles = 0
-        self.settings = params.settings_of(config.model)  # the live law parameters
-        self._blend_from = config.model
+        self.settings = params.settings_of(cfg.model)  # the live law parameters
+        self._blend_from = cfg.model
         self._blend_to: ModelParams | None = None  # blending toward these (a live change)
         self._blend_k = 0
-        self._blend_cycles = max(1, round(params.BLEND_S / config.model.cycle_s))
+        self._blend_cycles = max(1, round(params.BLEND_S / cfg.model.cycle_s))
 
     def set_param(self, name: str, value: float | str, stamp_ns: int, by: str = "") -> ParamChange:
         """A live change of one law parameter (services/controller/params.py), validated like the
@@ -72,7 +86,7 @@ class ControllerCore:
         settings = params.with_value(self.settings, name, value)
         self.settings = settings
         self._blend_from = self.model.params  # where it is now (mid-blend too)
-        self._blend_to = settings.params(self.config.model.cycle_s)
+        self._blend_to = settings.params(self.params.model.cycle_s)
         self._blend_k = 0
         return params.change(name, old, params.names(settings)[name], stamp_ns, by)
 
@@ -106,13 +120,13 @@ class ControllerCore:
         never speeds it up: a ramp that lets the robot run on while the walls attenuate must not push
         the model. Off (0) for the paper's open scheme.
         """
-        if not self.config.model.follow_robot or state.last_step_ipoc == 0:
+        if not self.params.model.follow_robot or state.last_step_ipoc == 0:
             return 0
         # the model's own step that the executed one came from: the approval's IPOC (a horizon step
         # executed a cycle or two later is the same step, not a change to follow); a brake: that cycle's
         source = state.last_step_source or state.last_step_ipoc
         mine = next((d for ipoc, d in self._steps if ipoc == source), None)
-        ts = self.config.model.cycle_s
+        ts = self.params.model.cycle_s
         v = self.model.state.v
         n = 0
         for j in range(6):
@@ -138,7 +152,7 @@ class ControllerCore:
 
     def human_wrench(self, state: RobotState, wrench: Wrench | None, wrench_age_ns: int) -> Vec6 | None:
         """The operator's wrench in the base frame, or None when there is no usable sample."""
-        if wrench is None or not wrench.valid or wrench_age_ns > self.config.wrench_timeout * NS_PER_S:
+        if wrench is None or not wrench.valid or wrench_age_ns > self.params.wrench_timeout_s * NS_PER_S:
             return None
         if self.overload:  # an impact since the last cycle: not a push to follow
             self.overload = ""

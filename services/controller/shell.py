@@ -21,17 +21,28 @@ from core.identify import Procedure
 from core.units import MS_PER_NS
 from services.controller import params
 from services.controller.config import ControllerConfig
-from services.controller.pipeline import ControllerCore, as_vec6
+from services.controller.pipeline import ControllerCore, CoreParams, as_vec6
 
 LATENCY_WINDOW = 2000
 COUNTERS = ("commands", "no_force_cycles", "nonfinite_forces", "malformed", "model_followed_robot")
+
+
+def core_params(cfg: ControllerConfig) -> CoreParams:
+    """The rule's parameters, once, from the controller's config and the cell spec inside it."""
+    if cfg.cell.payload is None:  # ControllerConfig refuses this already; the rule needs it
+        raise ValueError("the controller needs the cell spec's payload")
+    return CoreParams(
+        model=cfg.model, payload=cfg.cell.payload, mount_abc=cfg.cell.mount.abc,
+        axes_enabled=cfg.axes_enabled, wrench_timeout_s=cfg.wrench_timeout, overload_force=cfg.overload_force,
+        overload_torque=cfg.overload_torque, frozen_after_s=cfg.frozen_after_s,
+        frozen_tolerance=cfg.frozen_tolerance)
 
 
 class ControllerShell:
     """Wires ControllerCore to Zenoh through the service runner."""
 
     def __init__(self, svc: Service, config: ControllerConfig, procedure: Procedure | None = None) -> None:
-        self.core = ControllerCore(config)
+        self.core = ControllerCore(core_params(config))
         self.procedure = procedure  # payload identification instead of the admittance model
         self.log = svc.log
         self.lock = threading.Lock()
@@ -143,7 +154,7 @@ class ControllerShell:
             if not cycle_ok and proc.cycles > 0 and not proc.finished:
                 proc.abort("the robot's cycle is not the cell spec's any more")
             rx, ry, rz = proc.step(state.pose[3:6]) if (cycle_ok or proc.cycles > 0) else (0.0, 0.0, 0.0)
-            ts = self.core.config.model.cycle_s
+            ts = self.core.params.model.cycle_s
             self.seq += 1
             cmd = MotionCommand(seq=self.seq, stamp_ns=time.time_ns(), ipoc=state.ipoc,
                                 delta=(0.0, 0.0, 0.0, rx, ry, rz),

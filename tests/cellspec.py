@@ -22,6 +22,25 @@ def write_cell(folder: Path, name: str, **facts: Any) -> Path:
     return path
 
 
+METRE_WALLS: dict[str, Any] = {
+    "position": [{"lo": -1.0, "hi": 1.0, "margin": 0.1, "h": 0.005}] * 3,
+    "orientation": [{"lo": -0.5, "hi": 0.5, "margin": 0.1, "h": 0.02}] * 3,
+    "centre_abc": [0.0, 0.0, 0.0],
+}
+"""Walls a metre around the origin (half a radian in rotation): far from every test's motion."""
+NO_PAYLOAD: dict[str, Any] = {"mass": 0.0, "com": [0.0, 0.0, 0.0]}
+
+
+def service_config(folder: Path, service: str, cell: str, own: dict[str, Any] | None = None,
+                   **facts: Any) -> Path:
+    """``folder/<service>.yaml`` naming a cell spec written beside it (``facts``), with the service's
+    own fields ``own``."""
+    write_cell(folder, cell, **facts)
+    path = folder / f"{service}.yaml"
+    path.write_text(yaml.safe_dump({"cell": "cell.yaml", **(own or {})}))
+    return path
+
+
 def gate_with(**changes: Any) -> Gate:
     """robot_gw's gate as built from the default config and cell spec, with ``changes`` to its params."""
     return Gate(msgspec.structs.replace(gate_params(RobotGwConfig()), **changes))

@@ -3,10 +3,12 @@ is held, and the parameter presets they run from."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import msgspec
 from hypothesis import strategies as st
 
-from core.admittance import N_AXES, AdmittanceModel
+from core.admittance import N_AXES, AdmittanceModel, ModelState, StepOut
 from core.params import ModelParams, cell_preset, paper_preset, unstable_preset
 
 ZERO = [0.0] * N_AXES
@@ -36,12 +38,19 @@ def hold_counts(most: int, max_size: int) -> st.SearchStrategy[list[int]]:
     return st.lists(st.integers(min_value=1, max_value=most), min_size=1, max_size=max_size)
 
 
+def drive(model: AdmittanceModel, wrenches: list, holds: list[int]) -> Iterator[tuple[ModelState, StepOut]]:
+    """Step the model through the wrenches, each held its count of cycles: (state before, output)."""
+    for w, n in zip(wrenches, holds, strict=False):
+        for _ in range(n):
+            prev = model.state
+            yield prev, model.step(w)
+
+
 def assert_coasts_to_rest(model: AdmittanceModel, wrenches: list, holds: list[int], n_free: int) -> None:
     """Drive the model with the wrenches (each held its count of cycles), then release: for ``n_free``
     force-free cycles no axis reverses or speeds up, and an axis at rest stays at rest."""
-    for w, n in zip(wrenches, holds, strict=False):
-        for _ in range(n):
-            model.step(w)
+    for _ in drive(model, wrenches, holds):
+        pass
     v_prev = model.state.v
     for _ in range(n_free):
         out = model.step(ZERO)

@@ -255,29 +255,26 @@ holds = laws.hold_counts(150, 20)
 def test_proposed_laws_stay_in_their_bands(preset: str, disc: str, wrenches, ns) -> None:
     params = laws.preset_params(preset, "proposed", disc)
     model = make_model(params)
-    for w, n in zip(wrenches, ns, strict=False):
-        for _ in range(n):
-            prev = model.state
-            out = model.step(w)
-            for j, p in enumerate(params.axes):
-                b, m, it = out.b[j], out.m[j], out.intention[j]
-                abs_a = abs(prev.a[j])
-                guarded = params.tank.enabled
-                if it == Intention.QUIESCENCE:
-                    assert (b, m) == (p.b_d, p.m_d) or (guarded and b == p.b_d and m <= p.m_d)
-                elif it == Intention.ACCELERATION:
-                    assert p.b_min <= b <= p.b_d
-                    if not guarded:
-                        assert m >= b * p.m_d / p.b_d
-                elif it == Intention.DECELERATION:
-                    assert p.b_d <= b <= p.b_max
-                    assert m <= b * p.m_d / p.b_d + 1e-9  # Lambda <= 1
-                    if not guarded:
-                        assert m >= (1.0 - p.alpha) * b * p.m_d / p.b_d - 1e-9  # Lambda >= 1 - alpha
-                else:
-                    assert b == pytest.approx(p.b_d + p.l2 * abs_a)
-                    assert m == p.m_0 or (guarded and m <= p.m_0)
-                assert math.isfinite(out.v[j]) and m > 0 and b > 0
+    for prev, out in laws.drive(model, wrenches, ns):
+        for j, p in enumerate(params.axes):
+            b, m, it = out.b[j], out.m[j], out.intention[j]
+            abs_a = abs(prev.a[j])
+            guarded = params.tank.enabled
+            if it == Intention.QUIESCENCE:
+                assert (b, m) == (p.b_d, p.m_d) or (guarded and b == p.b_d and m <= p.m_d)
+            elif it == Intention.ACCELERATION:
+                assert p.b_min <= b <= p.b_d
+                if not guarded:
+                    assert m >= b * p.m_d / p.b_d
+            elif it == Intention.DECELERATION:
+                assert p.b_d <= b <= p.b_max
+                assert m <= b * p.m_d / p.b_d + 1e-9  # Lambda <= 1
+                if not guarded:
+                    assert m >= (1.0 - p.alpha) * b * p.m_d / p.b_d - 1e-9  # Lambda >= 1 - alpha
+            else:
+                assert b == pytest.approx(p.b_d + p.l2 * abs_a)
+                assert m == p.m_0 or (guarded and m <= p.m_0)
+            assert math.isfinite(out.v[j]) and m > 0 and b > 0
 
 
 @settings(max_examples=40, deadline=None)
@@ -285,12 +282,10 @@ def test_proposed_laws_stay_in_their_bands(preset: str, disc: str, wrenches, ns)
 def test_reference_damping_stays_between_its_targets(preset: str, disc: str, wrenches, ns) -> None:
     params = laws.preset_params(preset, "reference", disc)
     model = make_model(params)
-    for w, n in zip(wrenches, ns, strict=False):
-        for _ in range(n):
-            out = model.step(w)
-            for j, p in enumerate(params.axes):
-                lo, hi = min(p.ref_b_low, p.b_d), max(p.ref_b_high, p.b_d)
-                assert lo - 1e-9 <= out.b[j] <= hi + 1e-9
+    for _prev, out in laws.drive(model, wrenches, ns):
+        for j, p in enumerate(params.axes):
+            lo, hi = min(p.ref_b_low, p.b_d), max(p.ref_b_high, p.b_d)
+            assert lo - 1e-9 <= out.b[j] <= hi + 1e-9
 
 
 @settings(max_examples=60, deadline=None)

@@ -14,25 +14,19 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
 import zenoh
 
 from common.bus import query_one
 from common.messages import ApprovedCommand, Health, Keys, MotionCommand, RobotState, Wrench, decode, encode
 from tests import procs
-from tests.cellspec import write_cell
+from tests.cellspec import METRE_WALLS, NO_PAYLOAD, service_config
 from tests.test_robot_gw_e2e import FakeSupervisor, Gateway, assert_cycle_ran, run_robot_with, wait_token
 
 DURATION_S = 3.0
 STEP = (1e-5, 0.0, 0.0, 0.0, 0.0, 0.0)  # 0.01 mm per cycle along x: within every cap and the ramp
 
 
-def configs(folder: Path, cell: str) -> Path:
-    """robot_gw.yaml naming a cell spec at the default cycle (4 ms, IPOC +4)."""
-    write_cell(folder, cell, cycle={"cycle_s": 0.004, "ipoc_per_cycle": 4})
-    path = folder / "robot_gw.yaml"
-    path.write_text(yaml.safe_dump({"cell": "cell.yaml"}))
-    return path
+FOUR_MS = {"cycle_s": 0.004, "ipoc_per_cycle": 4}  # the spec's cycle: #IPO_FAST on a ms clock
 
 
 @pytest.mark.slow
@@ -40,7 +34,8 @@ def configs(folder: Path, cell: str) -> Path:
 def test_robot_gw_holds_when_the_robot_runs_at_another_cycle_than_the_spec(
         robot_cycle_ms: int, cell: str, zenoh_endpoint: str, zenoh_hub: zenoh.Session,
         tmp_path: Path) -> None:
-    gw = Gateway(cell, zenoh_endpoint, zenoh_hub, "--config", str(configs(tmp_path / "conf", cell)))
+    conf = service_config(tmp_path / "conf", "robot_gw", cell, cycle=FOUR_MS)
+    gw = Gateway(cell, zenoh_endpoint, zenoh_hub, "--config", str(conf))
     try:
         sup = FakeSupervisor(zenoh_hub, cell, "answer")
         rc, rep, out = run_robot_with(sup, gw.port, tmp_path, DURATION_S, "--cycle-ms", str(robot_cycle_ms))
@@ -68,18 +63,6 @@ def test_robot_gw_holds_when_the_robot_runs_at_another_cycle_than_the_spec(
         assert "does not match the cell spec" not in err, out
 
 
-def supervisor_configs(folder: Path, cell: str) -> Path:
-    """safety_walls.yaml naming a cell spec at 4 ms with walls a metre around the origin."""
-    axis = {"lo": -1.0, "hi": 1.0, "margin": 0.1, "h": 0.005}
-    rot = {"lo": -0.5, "hi": 0.5, "margin": 0.1, "h": 0.02}
-    write_cell(folder, cell, cycle={"cycle_s": 0.004, "ipoc_per_cycle": 4},
-               walls={"position": [axis] * 3, "orientation": [rot] * 3, "centre_abc": [0.0, 0.0, 0.0]},
-               payload={"mass": 0.0, "com": [0.0, 0.0, 0.0]})
-    path = folder / "safety_walls.yaml"
-    path.write_text(yaml.safe_dump({"cell": "cell.yaml", "arm_after_beats": 1}))
-    return path
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("robot_cycle_ms", [12, 4])
 def test_safety_walls_vetoes_every_command_when_the_robot_states_run_at_another_cycle(
@@ -88,8 +71,10 @@ def test_safety_walls_vetoes_every_command_when_the_robot_states_run_at_another_
     """The states, wrenches and commands played from here at the robot's pace (IPOC +cycle ms): the
     supervisor approves at the spec's 4 ms and vetoes everything at 12 ms, saying why once."""
     keys = Keys(cell)
+    conf = service_config(tmp_path / "conf", "safety_walls", cell, {"arm_after_beats": 1},
+                          cycle=FOUR_MS, walls=METRE_WALLS, payload=NO_PAYLOAD)
     proc = procs.start("services.safety_walls", "--cell", cell, "--connect", zenoh_endpoint,
-                       "--config", str(supervisor_configs(tmp_path / "conf", cell)))
+                       "--config", str(conf))
     approvals: list[ApprovedCommand] = []
     sensor = zenoh_hub.liveliness().declare_token(keys.alive("sensor_gw"))  # a live sensor_gw
     sub = zenoh_hub.declare_subscriber(keys.approved, lambda s: approvals.append(

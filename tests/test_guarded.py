@@ -62,19 +62,16 @@ def test_bounded_mass_finite_outputs_and_the_law_it_scales(preset: str, disc: st
     gp = params.guard
     model = make_model(params)
     assert isinstance(model, GuardedModel)
-    for w, n in zip(wrenches, ns, strict=False):
-        for _ in range(n):
-            prev = model.state
-            out = model.step(w)
-            for j, p in enumerate(params.axes):
-                b, m, s = out.b[j], out.m[j], model.severity[j]
-                assert p.m_min <= m <= p.m_max  # the bounded virtual mass: never below the load's
-                assert 1.0 <= s <= gp.s_max  # the bounded response
-                # damping is the proposed law's eq. 6 times the severity, nothing else
-                assert b == pytest.approx(s * proposed_law(out.intention[j], prev.a[j], p)[0], rel=1e-12)
-                for x in (out.v[j], out.delta[j], out.x[j], out.a[j], out.tank[j], b, m):
-                    assert math.isfinite(x)
-                assert out.tank[j] >= 0.0
+    for prev, out in laws.drive(model, wrenches, ns):
+        for j, p in enumerate(params.axes):
+            b, m, s = out.b[j], out.m[j], model.severity[j]
+            assert p.m_min <= m <= p.m_max  # the bounded virtual mass: never below the load's
+            assert 1.0 <= s <= gp.s_max  # the bounded response
+            # damping is the proposed law's eq. 6 times the severity, nothing else
+            assert b == pytest.approx(s * proposed_law(out.intention[j], prev.a[j], p)[0], rel=1e-12)
+            for x in (out.v[j], out.delta[j], out.x[j], out.a[j], out.tank[j], b, m):
+                assert math.isfinite(x)
+            assert out.tank[j] >= 0.0
 
 
 @settings(max_examples=25, deadline=None)

@@ -10,12 +10,11 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
 import zenoh
 
 from common.bus import query_one
 from common.messages import Health, Keys, decode
-from tests.cellspec import write_cell
+from tests.cellspec import METRE_WALLS, NO_PAYLOAD, service_config
 from tests.procs import run, start, stop
 from tests.recorder_util import DataflowPublisher, assert_valid_mcap, recorded, start_recorder, wait_health
 
@@ -25,23 +24,13 @@ RATE_HZ = 250  # per dataflow type, the RSI cycle's rate
 TEST_HISTORY_S = 60.0  # the test publisher's cache: longer than any restart on a loaded machine
 
 
-def safety_config(tmp: Path, cell: str) -> Path:
-    """A minimal supervisor config: walls a metre around the origin, no payload (in the cell spec)."""
-    axis = {"lo": -1.0, "hi": 1.0, "margin": 0.1, "h": 0.005}
-    rot = {"lo": -0.5, "hi": 0.5, "margin": 0.1, "h": 0.02}
-    walls = {"position": [axis] * 3, "orientation": [rot] * 3, "centre_abc": [0.0, 0.0, 0.0]}
-    write_cell(tmp, cell, walls=walls, payload={"mass": 0.0, "com": [0.0, 0.0, 0.0]})
-    p = tmp / "safety.yaml"
-    p.write_text(yaml.safe_dump({"cell": "cell.yaml"}))
-    return p
-
-
 def test_a_late_recorder_gets_the_start_up_log_lines_and_the_last_seconds(
     cell: str, zenoh_endpoint: str, zenoh_client: zenoh.Session, tmp_path: Path
 ) -> None:
     keys = Keys(cell)
+    conf = service_config(tmp_path, "safety_walls", cell, walls=METRE_WALLS, payload=NO_PAYLOAD)
     service = start("services.safety_walls", "--cell", cell, "--connect", zenoh_endpoint,
-                    "--config", str(safety_config(tmp_path, cell)))
+                    "--config", str(conf))
     rec = None
     try:
         wait_health(zenoh_client, keys, "safety_walls", service)

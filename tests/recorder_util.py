@@ -82,9 +82,10 @@ class DataflowPublisher:
                 time.sleep(delay)
 
     def close(self) -> None:
-        """Undeclare every publisher."""
+        """Undeclare every publisher (once: a second close does nothing)."""
         for p in self.pubs.values():
             p.undeclare()
+        self.pubs = {}
 
 
 def assert_valid_mcap(path: Path) -> list[tuple[str, str, dict, int]]:

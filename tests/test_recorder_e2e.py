@@ -37,23 +37,31 @@ def recorder(cell: str, zenoh_endpoint: str, zenoh_client: zenoh.Session,
         yield proc
     finally:
         if proc.poll() is None:
-            stop(proc)
+            stop(recorder)
+
+
+@pytest.fixture
+def pub(cell: str, zenoh_client: zenoh.Session) -> Iterator[DataflowPublisher]:
+    """The five dataflow types at RATE_HZ from the test's client session; closed at the end."""
+    publisher = DataflowPublisher(zenoh_client, Keys(cell), RATE_HZ)
+    try:
+        yield publisher
+    finally:
+        publisher.close()
 
 
 def test_sigterm_gives_a_whole_file_with_every_message(
-    cell: str, recorder: subprocess.Popen, zenoh_client: zenoh.Session, tmp_path: Path
+    cell: str, recorder: subprocess.Popen, pub: DataflowPublisher, zenoh_client: zenoh.Session, tmp_path: Path
 ) -> None:
     keys = Keys(cell)
-    proc = recorder
     try:
-        pub = DataflowPublisher(zenoh_client, keys, RATE_HZ)
         with service_presence(zenoh_client, keys, "testpub", HealthState("testpub")) as log:
             log("info", "publishing", rate_hz=RATE_HZ)
             pub.run(2.5)
         pub.close()
         time.sleep(0.5)  # the last samples and the token's disappearance reach the recorder
     finally:
-        code, out, err = stop(proc)
+        code, out, err = stop(recorder)
     assert code == 0, err
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["event"] == "summary" and summary["drops"] == 0
@@ -79,19 +87,16 @@ def test_sigterm_gives_a_whole_file_with_every_message(
 
 
 def test_kill_9_then_salvage_loses_at_most_a_quarter_second(
-    cell: str, recorder: subprocess.Popen, zenoh_client: zenoh.Session, tmp_path: Path
+    recorder: subprocess.Popen, pub: DataflowPublisher, tmp_path: Path
 ) -> None:
-    keys = Keys(cell)
-    proc = recorder
     try:
-        pub = DataflowPublisher(zenoh_client, keys, RATE_HZ)
         pub.run(2.0)
         kill_ns = time.time_ns()
-        proc.send_signal(signal.SIGKILL)
+        recorder.send_signal(signal.SIGKILL)
         pub.run(0.2)  # the cell goes on; nothing of this can be in the file
         pub.close()
     finally:
-        code, _, _ = stop(proc)
+        code, _, _ = stop(recorder)
     assert code == -signal.SIGKILL
     (path,) = (tmp_path / "rec").glob("*.mcap")
     fixed = tmp_path / "fixed.mcap"
@@ -131,17 +136,16 @@ def test_bad_config_is_refused_with_the_field(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "compresion" in proc.stderr
 
 
-def test_health_counts_messages(cell: str, recorder: subprocess.Popen, zenoh_client: zenoh.Session) -> None:
+def test_health_counts_messages(cell: str, recorder: subprocess.Popen, pub: DataflowPublisher,
+                                zenoh_client: zenoh.Session) -> None:
     keys = Keys(cell)
-    proc = recorder
     try:
-        pub = DataflowPublisher(zenoh_client, keys, RATE_HZ)
         pub.run(0.5)
         pub.close()
         time.sleep(0.3)
         h = msgspec.msgpack.decode(query_one(zenoh_client, keys.health("recorder")), type=Health)
     finally:
-        stop(proc)
+        stop(recorder)
     assert h.counters["messages"] >= 5 * pub.seq
     assert h.counters["drops"] == 0 and h.counters["files"] == 1 and h.ok
     assert h.counters["payload_bytes"] > 0

@@ -25,7 +25,7 @@ import numpy as np
 import zenoh
 import zenoh.ext
 
-from common.messages import DEFAULT_CELL, Health, Keys, encode
+from common.messages import DEFAULT_CELL, Health, Keys, decode_or_none, encode
 
 T = TypeVar("T")
 S = TypeVar("S")
@@ -76,6 +76,22 @@ def zenoh_config(
 def open_session(args: argparse.Namespace) -> zenoh.Session:
     """Open a Zenoh session from parsed common args."""
     return zenoh.open(zenoh_config(args.zenoh, args.connect, args.listen, args.mode))
+
+
+def open_when_ready(conf: zenoh.Config, timeout: float, stop: threading.Event | None = None,
+                    every_s: float = 0.1) -> zenoh.Session | None:
+    """A Zenoh session, retried while its router starts (a TLS router takes a while on a busy
+    machine); the last ZError once ``timeout`` s pass, None if ``stop`` is set first."""
+    deadline = time.monotonic() + timeout
+    stop = stop if stop is not None else threading.Event()
+    while not stop.is_set():
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            stop.wait(every_s)
+    return None
 
 
 HISTORY_S = 10.0
@@ -460,11 +476,9 @@ def query_health(session: zenoh.Session, keys: Keys, timeout: float = 2.0) -> di
     for reply in session.get(keys.health_all, timeout=timeout):
         if reply.ok is None:
             continue
-        try:
-            msg = msgspec.msgpack.decode(reply.ok.payload.to_bytes(), type=Health)
-        except (msgspec.DecodeError, msgspec.ValidationError):
-            continue
-        out[msg.service] = msg
+        msg = decode_or_none(reply.ok.payload.to_bytes(), Health)
+        if msg is not None:
+            out[msg.service] = msg
     return out
 
 

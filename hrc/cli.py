@@ -1,4 +1,4 @@
-"""The umbrella command ``hrc``: one sub-command per module under hrc/ (experiment, plot, ...).
+"""The umbrella command ``hrc``: one sub-command per module under hrc/cell, hrc/tools, hrc/experiments.
 
 Each sub-command module exposes ``register(subparsers)`` that adds its parser and sets
 ``func(args) -> int``.
@@ -14,13 +14,15 @@ import sys
 from hrc.argcheck import OneLineParser
 
 COMMANDS: dict[str, str] = {
-    "up": "hrc.up", "experiment": "hrc.experiment", "monitor": "hrc.monitor", "plot": "hrc.plot",
-    "health": "hrc.health", "foxglove": "hrc.foxglove_live", "topic": "hrc.topic", "info": "hrc.info",
-    "replay": "hrc.replay", "kuka-files": "hrc.kuka_files", "check": "hrc.check", "param": "hrc.param",
+    "up": "hrc.cell.up", "experiment": "hrc.experiments.command", "monitor": "hrc.tools.monitor",
+    "plot": "hrc.tools.plot", "health": "hrc.tools.health", "foxglove": "hrc.tools.foxglove_live",
+    "topic": "hrc.tools.topic", "info": "hrc.tools.info", "replay": "hrc.tools.replay",
+    "kuka-files": "hrc.cell.kuka_files", "check": "hrc.cell.check", "param": "hrc.tools.param",
 }
-"""Each sub-command and the module that registers it. ``hrc COMMAND ...`` imports that module alone
-(the others bring matplotlib, the stand-ins and more: seconds on a loaded machine, before a tool
-that must answer within 5 s has even started); ``hrc``, ``hrc --help`` and a wrong name build all."""
+"""Each sub-command and the module that registers it: running a cell (cell/), watching one (tools/),
+the offline studies (experiments/). ``hrc COMMAND ...`` imports that module alone (the others bring
+matplotlib, the stand-ins and more: seconds on a loaded machine, before a tool that must answer
+within 5 s has even started); ``hrc``, ``hrc --help`` and a wrong name build all."""
 DISTRIBUTION = "hrc-admittance"
 
 

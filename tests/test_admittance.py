@@ -20,7 +20,8 @@ from core.admittance import (
     proposed_law,
     reference_law,
 )
-from core.params import AxisParams, ModelParams, TankParams, cell_preset, paper_preset, unstable_preset
+from core.params import AxisParams, ModelParams, TankParams, cell_preset, paper_preset
+from tests import laws
 
 P = AxisParams()  # Table 1 in SI: m_d 150, b_d 120, b'_min 50, b'_max 180, l1 40, l2 10, |a|max 1.75
 TS = 0.004
@@ -245,87 +246,50 @@ def test_release_stops_and_rests() -> None:
 
 # --- properties of the laws over random force sequences ---------------------------------------------
 
-wrench_seq = st.lists(
-    st.tuples(
-        st.floats(min_value=-120.0, max_value=120.0, allow_nan=False),
-        st.floats(min_value=-60.0, max_value=60.0, allow_nan=False),
-        st.sampled_from([0.0, 15.0, -15.0, 40.0]),
-        st.floats(min_value=-20.0, max_value=20.0, allow_nan=False),
-        st.just(0.0),
-        st.floats(min_value=-10.0, max_value=10.0, allow_nan=False),
-    ),
-    min_size=1,
-    max_size=20,
-)
-holds = st.lists(st.integers(min_value=1, max_value=150), min_size=1, max_size=20)
-presets = st.sampled_from(["paper", "cell", "unstable"])
-discs = st.sampled_from(["zoh", "euler"])
-
-
-def _params(preset: str, model: str, disc: str) -> ModelParams:
-    if preset == "paper":
-        return paper_preset(model, disc)
-    if preset == "unstable":
-        return unstable_preset(model, disc)
-    return msgspec.structs.replace(cell_preset(model), discretisation=disc)
+wrench_seq = laws.wrench_sequences(120.0, 20)
+holds = laws.hold_counts(150, 20)
 
 
 @settings(max_examples=60, deadline=None)
-@given(presets, discs, wrench_seq, holds)
+@given(laws.PRESETS, laws.DISCRETISATIONS, wrench_seq, holds)
 def test_proposed_laws_stay_in_their_bands(preset: str, disc: str, wrenches, ns) -> None:
-    params = _params(preset, "proposed", disc)
+    params = laws.preset_params(preset, "proposed", disc)
     model = make_model(params)
-    for w, n in zip(wrenches, ns, strict=False):
-        for _ in range(n):
-            prev = model.state
-            out = model.step(w)
-            for j, p in enumerate(params.axes):
-                b, m, it = out.b[j], out.m[j], out.intention[j]
-                abs_a = abs(prev.a[j])
-                guarded = params.tank.enabled
-                if it == Intention.QUIESCENCE:
-                    assert (b, m) == (p.b_d, p.m_d) or (guarded and b == p.b_d and m <= p.m_d)
-                elif it == Intention.ACCELERATION:
-                    assert p.b_min <= b <= p.b_d
-                    if not guarded:
-                        assert m >= b * p.m_d / p.b_d
-                elif it == Intention.DECELERATION:
-                    assert p.b_d <= b <= p.b_max
-                    assert m <= b * p.m_d / p.b_d + 1e-9  # Lambda <= 1
-                    if not guarded:
-                        assert m >= (1.0 - p.alpha) * b * p.m_d / p.b_d - 1e-9  # Lambda >= 1 - alpha
-                else:
-                    assert b == pytest.approx(p.b_d + p.l2 * abs_a)
-                    assert m == p.m_0 or (guarded and m <= p.m_0)
-                assert math.isfinite(out.v[j]) and m > 0 and b > 0
+    for prev, out in laws.drive(model, wrenches, ns):
+        for j, p in enumerate(params.axes):
+            b, m, it = out.b[j], out.m[j], out.intention[j]
+            abs_a = abs(prev.a[j])
+            guarded = params.tank.enabled
+            if it == Intention.QUIESCENCE:
+                assert (b, m) == (p.b_d, p.m_d) or (guarded and b == p.b_d and m <= p.m_d)
+            elif it == Intention.ACCELERATION:
+                assert p.b_min <= b <= p.b_d
+                if not guarded:
+                    assert m >= b * p.m_d / p.b_d
+            elif it == Intention.DECELERATION:
+                assert p.b_d <= b <= p.b_max
+                assert m <= b * p.m_d / p.b_d + 1e-9  # Lambda <= 1
+                if not guarded:
+                    assert m >= (1.0 - p.alpha) * b * p.m_d / p.b_d - 1e-9  # Lambda >= 1 - alpha
+            else:
+                assert b == pytest.approx(p.b_d + p.l2 * abs_a)
+                assert m == p.m_0 or (guarded and m <= p.m_0)
+            assert math.isfinite(out.v[j]) and m > 0 and b > 0
 
 
 @settings(max_examples=40, deadline=None)
-@given(presets, discs, wrench_seq, holds)
+@given(laws.PRESETS, laws.DISCRETISATIONS, wrench_seq, holds)
 def test_reference_damping_stays_between_its_targets(preset: str, disc: str, wrenches, ns) -> None:
-    params = _params(preset, "reference", disc)
+    params = laws.preset_params(preset, "reference", disc)
     model = make_model(params)
-    for w, n in zip(wrenches, ns, strict=False):
-        for _ in range(n):
-            out = model.step(w)
-            for j, p in enumerate(params.axes):
-                lo, hi = min(p.ref_b_low, p.b_d), max(p.ref_b_high, p.b_d)
-                assert lo - 1e-9 <= out.b[j] <= hi + 1e-9
+    for _prev, out in laws.drive(model, wrenches, ns):
+        for j, p in enumerate(params.axes):
+            lo, hi = min(p.ref_b_low, p.b_d), max(p.ref_b_high, p.b_d)
+            assert lo - 1e-9 <= out.b[j] <= hi + 1e-9
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.sampled_from(MODELS), presets, discs, wrench_seq, holds, st.integers(min_value=1, max_value=3000))
+@given(st.sampled_from(MODELS), laws.PRESETS, laws.DISCRETISATIONS, wrench_seq, holds,
+       st.integers(min_value=1, max_value=3000))
 def test_no_force_never_reverses_velocity(model_name, preset, disc, wrenches, ns, n_free) -> None:
-    model = make_model(_params(preset, model_name, disc))
-    for w, n in zip(wrenches, ns, strict=False):
-        for _ in range(n):
-            model.step(w)
-    v_prev = model.state.v
-    for _ in range(n_free):
-        out = model.step(ZERO)
-        for j in range(6):
-            assert out.v[j] * v_prev[j] >= 0.0  # same sign or zero
-            assert abs(out.v[j]) <= abs(v_prev[j])  # and never faster
-            if v_prev[j] == 0.0:
-                assert out.v[j] == 0.0  # once at rest, stays at rest
-        v_prev = out.v
+    laws.assert_coasts_to_rest(make_model(laws.preset_params(preset, model_name, disc)), wrenches, ns, n_free)

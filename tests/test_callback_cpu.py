@@ -8,7 +8,7 @@ import pytest
 
 from common.bus import HealthState
 from common.messages import Health
-from hrc.summary import cpu_figures
+from hrc.cell.summary import cpu_figures
 
 
 def burn(ms: float) -> None:

@@ -20,8 +20,8 @@ import websockets
 import zenoh
 
 from common.messages import Keys, RobotState, Wrench, encode
-from hrc.foxglove_live import LiveView
-from services.recorder.scene import load_scene
+from hrc.tools.foxglove_live import LiveView
+from recording import load_scene
 from tests.conftest import REPO
 
 SUBPROTOCOL = "foxglove.sdk.v1"  # what foxglove-sdk 0.30 requires (the app speaks it)

@@ -14,7 +14,7 @@ from rich.console import Console
 from common.bus import declare_history_publisher
 from common.history import LateJoiner
 from common.messages import Keys, ParamChange, encode
-from hrc import monitor
+from hrc.tools import monitor
 
 T0 = 1_797_000_000_000_000_000
 

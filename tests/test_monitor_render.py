@@ -7,7 +7,7 @@ import io
 from rich.console import Console
 
 from core.vectors import AXES
-from hrc.monitor import render
+from hrc.tools.monitor import render
 
 
 def snapshot(**over: object) -> dict:

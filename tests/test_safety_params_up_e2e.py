@@ -28,7 +28,7 @@ from common.cell import load_cell
 from common.messages import Keys, RobotState, decode
 from common.procs import free_port
 from hrc import findcell, zenohcfg
-from services.recorder.salvage import iter_messages
+from recording import iter_messages
 from tests.procs import run, start, stop
 
 pytestmark = pytest.mark.slow

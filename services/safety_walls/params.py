@@ -28,14 +28,13 @@ import msgspec
 
 from common.cell import Limits
 from common.messages import ParamChange, RobotState, Vec6
+from core.live_walls import WALL_FIELDS, ParamError, as_number, locate, rooted, walls_with_value
 from core.units import NS_PER_S
 from core.vectors import AXES, Zone
 from core.walls import WallAxis, WallParams, orientation_coordinates, zones
 from services.safety_walls.supervisor import SupervisorParams
 
 SERVICE = "safety_walls"
-LIMITS = ("speed", "rot_speed")
-WALL_FIELDS = ("lo", "hi", "margin", "h")
 REST_WINDOW_S = 0.5
 """s of robot states, all fresh and all still, before the robot counts as at rest."""
 REST_MIN_SAMPLES = 5
@@ -49,23 +48,6 @@ REST_ROT_SPEED_RADPS = 0.002
 """rad/s: the same for rotation (0.11 deg/s)."""
 
 
-class ParamError(ValueError):
-    """A name that is no parameter, or a value the field's bounds refuse (the text says which)."""
-
-
-def _where(name: str) -> tuple[str, int, str]:
-    """('limits', -1, field) or ('position'|'orientation', index, field) for a parameter name."""
-    head, _, rest = name.partition(".")
-    if head == "limits" and rest in LIMITS:
-        return "limits", -1, rest
-    axis, _, field = rest.partition(".")
-    if head == "walls" and axis in AXES and field in WALL_FIELDS:
-        i = AXES.index(axis)
-        return ("position", i, field) if i < 3 else ("orientation", i - 3, field)
-    raise ParamError(f"{name!r} is not a parameter of the safety_walls; one of: limits.speed, "
-                     f"limits.rot_speed, walls.<{'|'.join(AXES)}>.<{'|'.join(WALL_FIELDS)}>")
-
-
 def names(sp: SupervisorParams) -> dict[str, float]:
     """Every live parameter and its value now."""
     out = {"limits.speed": float(sp.speed), "limits.rot_speed": float(sp.rot_speed)}
@@ -75,21 +57,11 @@ def names(sp: SupervisorParams) -> dict[str, float]:
     return out
 
 
-def _number(name: str, value: object) -> float:
-    try:
-        v = float(value)  # type: ignore[arg-type]  # any object: float() refuses what is no number
-    except (TypeError, ValueError):
-        raise ParamError(f"$.{name}: expected a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ParamError(f"$.{name}: expected a finite number, got {value!r}")
-    return v
-
-
 def with_value(sp: SupervisorParams, name: str, value: object) -> SupervisorParams:
     """The supervisor's parameters with ``name`` set to ``value``, validated like the cell spec (its
     Limits and WallParams, with every bound and check); ParamError, naming the field, otherwise."""
-    group, _, field = _where(name)
-    v = _number(name, value)
+    group, _, field = locate(name)
+    v = as_number(name, value)
     if group == "limits":
         limits = Limits(speed=sp.speed, rot_speed=sp.rot_speed, a_max=sp.a_max, rot_a_max=sp.rot_a_max,
                         horizon_cycles=sp.horizon_cycles)
@@ -98,36 +70,14 @@ def with_value(sp: SupervisorParams, name: str, value: object) -> SupervisorPara
         try:
             new = msgspec.convert(data, Limits)
         except msgspec.ValidationError as exc:
-            raise ParamError(_path(str(exc), "$.limits")) from None
+            raise ParamError(rooted(str(exc), "$.limits")) from None
         return msgspec.structs.replace(sp, speed=new.speed, rot_speed=new.rot_speed)
     return msgspec.structs.replace(sp, walls=walls_with_value(sp.walls, name, v))
 
 
-def walls_with_value(walls: WallParams, name: str, value: object) -> WallParams:
-    """The walls with the wall parameter ``name`` set, checked as the cell spec's walls are; also what
-    the recorder's and the live view's 3D scene apply when a change is published."""
-    group, i, field = _where(name)
-    if group == "limits":
-        raise ParamError(f"{name!r} is not a wall parameter")
-    v = _number(name, value)
-    data = msgspec.to_builtins(walls)
-    data[group][i][field] = v
-    try:
-        return msgspec.convert(data, WallParams)
-    except msgspec.ValidationError as exc:
-        raise ParamError(_path(str(exc), "$.walls")) from None
-
-
-def _path(text: str, root: str) -> str:
-    """msgspec's message with its path from the cell spec's root (``$.position[0]`` -> ``$.walls...``)."""
-    if "`$" in text:
-        return text.replace("`$", f"`{root}")
-    return f"{root}: {text}"
-
-
 def wall_axis(name: str) -> int | None:
     """The axis (0..5) a wall parameter changes, None for a limit."""
-    group, i, _ = _where(name)
+    group, i, _ = locate(name)
     if group == "limits":
         return None
     return i if group == "position" else 3 + i

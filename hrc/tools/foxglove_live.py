@@ -3,7 +3,7 @@
 ``hrc foxglove --connect ENDPOINT --zenoh FILE --port PORT`` (or ``hrc up --foxglove PORT``) opens
 a read-only Zenoh session (the monitor's credentials: the access-control list lets it subscribe and
 ask for health, nothing else), and serves on ``ws://127.0.0.1:PORT`` the same channels, schemas and
-JSON as a recording (services.recorder.writer.Transcoder), the derived frame transforms and 3D scene
+JSON as a recording (recording.Transcoder), the derived frame transforms and 3D scene
 included; every live parameter change (hrc param set) also as a foxglove.Log line on
 ``hrc/<cell>/foxglove/parameters`` (who, what, old, new), and a change of the supervisor's walls
 redraws them where it now enforces them. It never publishes into the cell: the server offers no
@@ -30,9 +30,7 @@ import zenoh
 from common.bus import Stopper, zenoh_config
 from common.messages import DEFAULT_CELL, Keys
 from hrc import argcheck, findcell
-from services.recorder.config import RecorderConfig
-from services.recorder.scene import LOG_SCHEMA, PARAMETERS, SceneParams, load_scene
-from services.recorder.writer import Transcoder
+from recording import LOG_SCHEMA, PARAMETERS, FileSettings, SceneParams, Transcoder, load_scene
 
 if TYPE_CHECKING:
     import foxglove  # imported when a view starts: every `hrc` command need not load it
@@ -47,7 +45,7 @@ class ChannelSink(Transcoder):
     """Transcoded records onto foxglove-sdk channels of one context, one channel per topic."""
 
     def __init__(self, cell: str, context: foxglove.Context, scene: SceneParams | None = None) -> None:
-        super().__init__(RecorderConfig(), cell, scene)
+        super().__init__(FileSettings(), cell, scene)
         self.context = context
         self.channels: dict[str, foxglove.Channel] = {}
         # advertised from the start, so that a Log panel can subscribe before the first change

@@ -7,7 +7,7 @@ boxes in ``base`` (outer box amber, red while an axis is beyond its outer wall),
 box at its centre of mass in ``tool``, and two arrows at the flange in ``base``: the measured force
 minus the payload's weight (core.payload, when the payload is known; else the raw reading) and
 the commanded velocity. Raw messages are untouched: these are extra channels under
-``hrc/<cell>/foxglove/``, which :mod:`hrc.replay` never puts back on the bus.
+``hrc/<cell>/foxglove/``, which :mod:`hrc.tools.replay` never puts back on the bus.
 """
 
 from __future__ import annotations
@@ -24,10 +24,10 @@ import numpy as np
 from common.config import ConfigError, load
 from common.messages import MotionCommand, ParamChange, RobotState, SafetyStatus, Vec3, Wrench, Zone
 from core.frames import abc_to_matrix
+from core.live_walls import ParamError, walls_with_value  # pure: the supervisor's own rule
 from core.payload import PayloadParams, external_wrench
 from core.units import NS_PER_S
 from core.walls import WallParams
-from services.safety_walls.params import ParamError, walls_with_value  # pure: the supervisor's own rule
 
 WORLD, BASE, FLANGE, TOOL = "world", "base", "flange", "tool"
 TF, WALLS, SCENE = "foxglove/tf", "foxglove/walls", "foxglove/scene"

@@ -4,7 +4,7 @@ Starts an embedded Zenoh router, the hardware stand-ins (KUKA, ATI, operator) an
 services as separate processes, restarts any that crash (with back-off), runs a scenario, stops
 everything cleanly and prints a summary a person can read (and, with --summary, JSON).
 
-What runs is decided in hrc/plan.py, what the run's figures mean in hrc/summary.py; this module
+What runs is decided in hrc/cell/plan.py, what the run's figures mean in hrc/cell/summary.py; this module
 carries the plan out and watches the cell while it runs.
 
 Ctrl-C (SIGINT) and SIGTERM stop the cell the same way the end of the scenario does: every process
@@ -34,16 +34,18 @@ from pathlib import Path
 import yaml
 import zenoh
 
-from common.bus import query_health, zenoh_config
+from common.bus import open_when_ready, query_health, zenoh_config
 from common.messages import DEFAULT_CELL, SERVICES, Health, Keys
 from common.procs import child_env, source_root
 from core.params import MODEL_NAMES
 from core.vectors import AXES
-from hrc import argcheck, findcell, identify, motion_metrics, param, plan, progress, zenohcfg
-from hrc.cellwatch import CellWatch
-from hrc.summary import RunFacts, build_summary, fault_effect, print_summary
-from hrc.supervise import Managed
-from services.recorder import salvage_unfinished
+from hrc import argcheck, findcell, zenohcfg
+from hrc.cell import identify, motion_metrics, plan, progress
+from hrc.cell.cellwatch import CellWatch
+from hrc.cell.summary import RunFacts, build_summary, fault_effect, print_summary
+from hrc.cell.supervise import Managed
+from hrc.tools import param
+from recording import salvage_unfinished
 from sim import cell as simcell
 
 READY_TIMEOUT_S = 30.0
@@ -120,7 +122,7 @@ class Cell:
                 self.procs[name].start()
         try:
             self.session = open_when_ready(zenoh_config(own_zenoh, [self.plan.endpoint], None, "client"),
-                                           self.stop_request)
+                                           ROUTER_WAIT_S, self.stop_request)
         except zenoh.ZError as exc:
             self.say(f"hrc up: cannot open its own session to the router at {self.plan.endpoint} within "
                      f"{ROUTER_WAIT_S:.0f} s: {exc} (logs in {self.plan.logs})")
@@ -467,7 +469,7 @@ def summarise(cell: Cell, elapsed: float) -> dict:
     rec_dir = Path(chosen).resolve() if chosen else recorder_dir(p.configs.get("recorder"))
     ev = cell.proc_events()
     gw = cell.health.get("robot_gw")
-    extra: dict = {}  # fresh_ratio, stalls, commanded acceleration, braking (hrc/motion_metrics.py)
+    extra: dict = {}  # fresh_ratio, stalls, commanded acceleration, braking (hrc/cell/motion_metrics.py)
     motion_metrics.add_to_summary(extra, p.run_dir, dict(gw.counters) if gw else {}, sim_report,
                                   ts=p.spec.cycle.cycle_s)
     motion = extra.pop("motion", {})
@@ -545,7 +547,7 @@ def recorder_dir(config: Path | None) -> Path:
     """Where the recorder writes: its config's output_dir, relative to the working directory it
     shares with hrc up (the default when the config cannot be read: the recorder refuses it anyway)."""
     from common.config import ConfigError, load
-    from services.recorder import RecorderConfig
+    from services.recorder.config import RecorderConfig
 
     try:
         out = load(config, RecorderConfig).output_dir
@@ -569,7 +571,7 @@ PLOT_AXES = {"tilt": ("rx", "rz")}  # the axes a scenario moves (tilt turns the 
 def draw_plot(summary: dict, args: argparse.Namespace) -> None:
     """The recording's figure beside the summary; a failure is a problem, not a crash."""
     try:
-        from hrc.plot import draw, read_recording
+        from hrc.tools.plot import draw, read_recording
 
         pngs = []
         for i, axis in enumerate(PLOT_AXES.get(args.scenario, ("x",))):
@@ -581,19 +583,6 @@ def draw_plot(summary: dict, args: argparse.Namespace) -> None:
         summary["plot"], summary["plots"] = pngs[0], pngs
     except Exception as exc:
         summary["problems"].append(f"plot failed: {exc}")
-
-
-def open_when_ready(conf: zenoh.Config, stop: threading.Event) -> zenoh.Session | None:
-    """Open hrc up's own (client) session, retrying while the router starts; None if stopped."""
-    deadline = time.monotonic() + ROUTER_WAIT_S
-    while not stop.is_set():
-        try:
-            return zenoh.open(conf)
-        except zenoh.ZError:
-            if time.monotonic() > deadline:
-                raise
-            stop.wait(0.1)
-    return None
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -1,6 +1,6 @@
 """``hrc up``'s plan: from its arguments to the processes, configs and fault drills of one run.
 
-Pure: nothing here starts a process or opens a session. The run loop (hrc/up.py) takes a Plan and
+Pure: nothing here starts a process or opens a session. The run loop (hrc/cell/up.py) takes a Plan and
 carries it out; tests can read a Plan without running anything. The order in which services start
 and stop is written here once.
 """
@@ -22,7 +22,8 @@ from common.messages import SERVICES
 from common.procs import free_port, python_argv
 from core.params import ModelSettings
 from core.units import MM_PER_M
-from hrc import identify
+from hrc.argcheck import parsed_by
+from hrc.cell import identify
 from sim import cell as simcell
 from sim import profiles
 
@@ -212,7 +213,7 @@ def make_plan(args: argparse.Namespace, run_dir: Path, zconf: dict[str, Path], p
         from hrc import zenohcfg
 
         extra = [a for e in router_listen for a in ("--listen", e)]
-        procs.append(ProcSpec("router", python_argv("hrc.router", "--zenoh", str(zconf[zenohcfg.ROUTER]),
+        procs.append(ProcSpec("router", python_argv("hrc.cell.router", "--zenoh", str(zconf[zenohcfg.ROUTER]),
                                                     "--listen", endpoint, *extra)))
     if sim:
         procs.append(ProcSpec("sim", python_argv(
@@ -282,13 +283,8 @@ def parse_at(text: str) -> tuple[float, str]:
     return t, command
 
 
-def parse_sensor_fault(text: str) -> str:
-    """``KIND@SECONDS[:DURATION]``, checked now (sim.cell's own parser) and passed to the stand-in."""
-    try:
-        simcell.parse_sensor_fault(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
+parse_sensor_fault = parsed_by(simcell.parse_sensor_fault)
+"""``KIND@SECONDS[:DURATION]``, checked now (sim.cell's own parser) and passed to the stand-in."""
 
 
 def parse_wrap(text: str) -> tuple[str, tuple[str, ...]]:

@@ -110,11 +110,7 @@ class LateJoiner:
 
     def declare(self) -> LateJoiner:
         """Declare the subscribers (live first, so nothing falls between the reply and the stream)."""
-        # inline (on Zenoh's thread, as common.bus.inline): the callback only admits and appends to
-        # the recorder's bounded queue, so a writer behind drops there, counted, instead of samples
-        # piling up unseen in zenoh-python's channel to a handler thread (and a wake-up per sample)
-        live = zenoh.handlers.Callback(self.on_live, indirect=False)
-        self.entities.append(self.session.declare_subscriber(self.key_expr, live))
+        self.entities.append(self.session.declare_subscriber(self.key_expr, self.on_live))
         caches = self.key_expr.rstrip("*").rstrip("/") + f"/**/{ADV_PUB}/**"
         self.entities.append(self.session.liveliness().declare_subscriber(caches, self.on_cache_token,
                                                                           history=True))

@@ -62,8 +62,8 @@ from core.units import NS_PER_MS, NS_PER_S
 from hrc import zenohcfg
 from recording import iter_messages
 
-WAIT_BUDGET_MS = 1.6  # robot_gw's default wait budget: 0.4 of the 4 ms cycle, from the packet's arrival
-RELAY_BUDGETS_MS = (1.6, 2.0, 3.6, 5.6)  # the wait budget; a cycle + budget: the fresh ratio's
+WAIT_BUDGET_MS = 2.0  # robot_gw's default wait budget: 0.5 of the 4 ms cycle, from the packet's arrival
+RELAY_BUDGETS_MS = (1.6, 2.0, 4.0, 6.0)  # the old and the new budget, a cycle, a cycle + budget (fresh)
 RELAY_WARMUP_S = 1.0  # the relay chain's first second (links settling) is not counted
 PROBE_PRIORITY = 39  # robot_gw's Zenoh threads
 GOALS = {"on_time_ratio": 0.999, "reply_p99_ms": 2.0, "reply_max_ms": 4.0, "e2e_p99_ms": 2.0,
@@ -791,7 +791,8 @@ def print_table(f: dict) -> None:
         r = f["relay"]
         rows += [
             ("raw relay round trip (3 hops)", p(r["round_trip_ms"]) + f"  lost {r['lost']}"),
-            ("raw relay: within 1.6 / 2 ms", " / ".join(f"{100 * v:.2f} %" for v in r["within_ms"].values())),
+            ("raw relay: within " + " / ".join(r["within_ms"]) + " ms",
+             " / ".join(f"{100 * v:.2f} %" for v in r["within_ms"].values())),
             ("raw relay hops", "  ".join(f"{r[h]['p50']:.3f}/{r[h]['p99']:.3f}"
                                         for h in ("hop_state_ms", "hop_command_ms", "hop_approved_ms"))
              + "  (p50/p99 ms)"),

@@ -67,9 +67,10 @@ class RobotGwConfig(CellConfig, frozen=True, forbid_unknown_fields=True, kw_only
     decimals: Annotated[int, _d(
         "Decimals of every correction value on the wire (the real examples use 4 to 6).", ge=1, le=9)] = 4
     wait_budget: Annotated[float, _d(
-        "How long to wait for this IPOC's approved command, as a fraction of the cycle (1.6 ms at 4 ms); "
-        "then the newest approval's horizon, else braking.",
-        ge=0.0, le=0.8)] = 0.4
+        "How long to wait for this IPOC's approved command, as a fraction of the cycle (2.0 ms at 4 ms); "
+        "then the newest approval's horizon, else braking. Measured on a quiet 2-core machine, 90 s "
+        "each: 0.4 gave on-time 99.18 %, 0.5 99.97 % (reply p99 1.78 ms), 0.6 99.98 % (reply p99 2.14 ms).",
+        ge=0.0, le=0.8)] = 0.5
     max_age_cycles: Annotated[int, _d(
         "An approval is executed for at most this many cycles after its own IPOC (its horizon may be "
         "shorter).", ge=0, le=10)] = 4

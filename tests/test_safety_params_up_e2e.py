@@ -165,23 +165,23 @@ def test_supervisor_limits_change_only_at_rest_by_the_operator_and_show_everywhe
         tries = []
         end = time.monotonic() + REST_TRIES_S
         while time.monotonic() < end:  # what an operator does: ask again once the part is still
-            r = tool("hrc.param", "set", "--run", str(out), "safety_walls", "limits.speed", "0.2")
+            r = tool("hrc.tools.param", "set", "--run", str(out), "safety_walls", "limits.speed", "0.2")
             tries.append((r.returncode, r.stderr.strip()))
             if r.returncode not in (2, 3):  # 3: no answer in 5 s, seen at a load of 20 on 2 cores
                 break
             time.sleep(1.0)
         res["tries"] = tries
-        lo = tool("hrc.param", "get", "--run", str(out), "safety_walls", "walls.x.lo")
+        lo = tool("hrc.tools.param", "get", "--run", str(out), "safety_walls", "walls.x.lo")
         x_lo = float(lo.stdout.split()[0])
-        res["outside"] = tool("hrc.param", "set", "--run", str(out), "safety_walls", "walls.x.hi",
+        res["outside"] = tool("hrc.tools.param", "set", "--run", str(out), "safety_walls", "walls.x.hi",
                               repr(x_lo + 0.001))
-        res["wall"] = tool("hrc.param", "set", "--run", str(out), "safety_walls", "walls.x.lo",
+        res["wall"] = tool("hrc.tools.param", "set", "--run", str(out), "safety_walls", "walls.x.lo",
                            repr(x_lo - 0.01))
-        res["monitor"] = tool("hrc.param", "set", "--run", str(out), "--identity", "monitor", "safety_walls",
+        res["monitor"] = tool("hrc.tools.param", "set", "--run", str(out), "--identity", "monitor", "safety_walls",
                               "limits.speed", "0.1")
-        res["forged"] = tool("hrc.param", "set", "--run", str(out), "--zenoh",
+        res["forged"] = tool("hrc.tools.param", "set", "--run", str(out), "--zenoh",
                              str(forged_config(out, info["endpoint"])), "safety_walls", "limits.speed", "0.1")
-        res["persist"] = run("hrc.param", "set", "--run", str(out), "--persist", "safety_walls",
+        res["persist"] = run("hrc.tools.param", "set", "--run", str(out), "--persist", "safety_walls",
                              "limits.speed", "0.1", timeout=150)  # refused before any link
         res["list"] = tool("hrc", "param", "list", "--run", str(out), "safety_walls")
         res["monitor_view"] = tool("hrc", "monitor", "--run", str(out), "--once", "--json", "--window", "2")

@@ -45,7 +45,8 @@ class Controller(RogueController):
 def param(endpoint: str, cell: str, *args: str) -> tuple[int, str]:
     """``hrc param ARGS safety_walls ...`` as a user runs it: (exit code, stdout + stderr)."""
     verb, *rest = args
-    res = run("hrc.tools.param", verb, "--connect", endpoint, "--cell", cell, "safety_walls", *rest, timeout=120)
+    res = run("hrc.tools.param", verb, "--connect", endpoint, "--cell", cell, "safety_walls", *rest,
+              timeout=120)
     return res.returncode, res.stdout + res.stderr
 
 

@@ -177,8 +177,8 @@ def test_supervisor_limits_change_only_at_rest_by_the_operator_and_show_everywhe
                               repr(x_lo + 0.001))
         res["wall"] = tool("hrc.tools.param", "set", "--run", str(out), "safety_walls", "walls.x.lo",
                            repr(x_lo - 0.01))
-        res["monitor"] = tool("hrc.tools.param", "set", "--run", str(out), "--identity", "monitor", "safety_walls",
-                              "limits.speed", "0.1")
+        res["monitor"] = tool("hrc.tools.param", "set", "--run", str(out), "--identity", "monitor",
+                              "safety_walls", "limits.speed", "0.1")
         res["forged"] = tool("hrc.tools.param", "set", "--run", str(out), "--zenoh",
                              str(forged_config(out, info["endpoint"])), "safety_walls", "limits.speed", "0.1")
         res["persist"] = run("hrc.tools.param", "set", "--run", str(out), "--persist", "safety_walls",

@@ -50,8 +50,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hrc`` console script."""
     words = sys.argv[1:] if argv is None else argv
-    first = next((w for w in words if not w.startswith("-")), None)
-    lone = first if first in COMMANDS and words and words[0] == first else None
+    lone = words[0] if words and words[0] in COMMANDS else None  # "hrc COMMAND ...": that module alone
     args = build_parser(lone).parse_args(argv)
     return int(args.func(args) or 0)
 

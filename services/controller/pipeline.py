@@ -31,6 +31,7 @@ from core.params import ModelParams
 from core.payload import PayloadParams, external_wrench, wrench_of_payload
 from core.sensorcheck import ForceLimits, Liveness, first_over_limit
 from core.units import NS_PER_S
+from core.vectors import all_finite
 from services.controller import params
 
 NO_FORCE: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -164,7 +165,7 @@ class ControllerCore:
         r_base_sensor = mul9(abc9(state.pose[3], state.pose[4], state.pose[5]), self._mount)
         f, t = external_wrench(wrench.force, wrench.torque, r_base_sensor, self.payload)
         out = (float(f[0]), float(f[1]), float(f[2]), float(t[0]), float(t[1]), float(t[2]))
-        if not all(math.isfinite(v) for v in out):
+        if not all_finite(out):
             return None
         return out
 

@@ -63,9 +63,6 @@ def _xyz(values: list[float] | tuple[float, ...], at: int) -> tuple[float, float
     return (values[at], values[at + 1], values[at + 2])
 
 
-_finite = all_finite  # every check below reads as "finite"
-
-
 def _scale_to_norm(v: tuple[float, float, float], cap: float) -> tuple[tuple[float, float, float], bool]:
     n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if n <= cap:
@@ -194,7 +191,7 @@ class SafetySupervisor:
         samples = wrench.samples()
         live = self.liveness
         for s in samples:
-            if s.valid and _finite(s.force) and _finite(s.torque):
+            if s.valid and all_finite(s.force) and all_finite(s.torque):
                 self.invalid_wrench_run = 0
             else:
                 self.invalid_wrench_run += 1
@@ -204,7 +201,7 @@ class SafetySupervisor:
                 elif self.invalid_wrench_run >= self.params.invalid_wrench_latch:
                     self.latch(f"{self.invalid_wrench_run} invalid wrench samples in a row")
             live.observe(s)
-        if pose is None or not _finite(pose):
+        if pose is None or not all_finite(pose):
             return
         self.samples_checked += len(samples)
         r_base_sensor = mul9(abc9(pose[3], pose[4], pose[5]), self._mount)
@@ -215,7 +212,7 @@ class SafetySupervisor:
 
     def check_wrench(self, wrench: Wrench, pose: Vec6) -> str:
         """'' if the wrench is sane at this pose, else why not (and latch if it is dangerous)."""
-        if not (wrench.valid and _finite(wrench.force) and _finite(wrench.torque)):
+        if not (wrench.valid and all_finite(wrench.force) and all_finite(wrench.torque)):
             return "wrench invalid"
         raw = math.sqrt(sum(f * f for f in wrench.force))
         if raw > self.params.raw_force_limit:
@@ -243,14 +240,14 @@ class SafetySupervisor:
     ) -> Verdict:
         """The step robot_gw may execute for ``cmd`` given the newest inputs and their ages."""
         c = self.params
-        if not (_finite(cmd.delta) and _finite(cmd.velocity)):
+        if not (all_finite(cmd.delta) and all_finite(cmd.velocity)):
             self.latch("non-finite command")
             return self._hold("non-finite command")
         if self.latched:
             return self._hold("latched: " + self.latch_reason)
         if state is None or state_age_ns > c.state_timeout * NS_PER_S:
             return self._hold("robot state stale")
-        if not _finite(state.pose):
+        if not all_finite(state.pose):
             self.latch("non-finite robot pose")
             return self._hold("non-finite robot pose")
         if not (0 <= state.ipoc - cmd.ipoc <= c.max_command_lag):
@@ -289,7 +286,7 @@ class SafetySupervisor:
         gain: Vec6 = tuple(_gain(walled[i], step[i]) for i in range(6))  # type: ignore[assignment]  # a 6-tuple by construction; mypy cannot count a generator's items
 
         # The ramp, against what robot_gw commanded last (it reports it in every state).
-        e = state.last_step if _finite(state.last_step) and len(state.last_step) == 6 else ZERO6
+        e = state.last_step if all_finite(state.last_step) and len(state.last_step) == 6 else ZERO6
         rt, l1 = ramp3(e[0:3], walled[0:3], lim_t)
         rr, l2 = ramp3(e[3:6], walled[3:6], lim_r)
         scaled = scaled or l1 or l2
@@ -300,7 +297,7 @@ class SafetySupervisor:
         tn = norm3(out[0:3])
         rn = norm3(out[3:6])
         eps = 1e-12
-        bad = not _finite(out) or tn > c.speed * ts + eps or rn > c.rot_speed * ts + eps
+        bad = not all_finite(out) or tn > c.speed * ts + eps or rn > c.rot_speed * ts + eps
         bad = bad or _dist3(out[0:3], e[0:3]) > lim_t * (1 + 1e-9) + eps
         bad = bad or _dist3(out[3:6], e[3:6]) > lim_r * (1 + 1e-9) + eps
         if bad:
@@ -320,7 +317,7 @@ class SafetySupervisor:
         than the resync tolerance (a restarted robot_gw, a robot moved by other means).
         """
         c = self.params
-        cm = state.commanded if len(state.commanded) == 6 and _finite(state.commanded) else ZERO6
+        cm = state.commanded if len(state.commanded) == 6 and all_finite(state.commanded) else ZERO6
         anchor = self.anchor
         if anchor is not None:
             pose0, cm0 = anchor

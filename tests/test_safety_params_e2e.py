@@ -11,7 +11,6 @@ known to be at rest). Exactly the accepted changes are published as ParamChange 
 from __future__ import annotations
 
 import math
-import socket
 import threading
 import time
 from pathlib import Path
@@ -21,10 +20,9 @@ import pytest
 import zenoh
 
 from common.messages import Keys, ParamChange, decode
-from common.procs import free_port
 from sim.kuka import KukaOptions, KukaStandIn
-from tests.procs import run, start, stop
-from tests.test_veto_e2e import INNER_MM, MARGIN_MM, START, X0_MM, RogueController, write_configs
+from tests.procs import run, stop
+from tests.test_veto_e2e import INNER_MM, MARGIN_MM, START, X0_MM, RogueController, start_supervised
 
 pytestmark = pytest.mark.slow
 
@@ -64,11 +62,7 @@ def param_at_rest(endpoint: str, cell: str, *args: str) -> tuple[int, str]:
 def test_limits_and_walls_change_only_at_rest_and_with_the_robot_inside(
         tmp_path: Path, zenoh_hub: zenoh.Session, zenoh_endpoint: str, cell: str) -> None:
     keys = Keys(cell)
-    safety_cfg = write_configs(tmp_path, cell)
-    rsi_port = free_port(socket.SOCK_DGRAM)
-    common = ["--cell", cell, "--connect", zenoh_endpoint]
-    sup = start("services.safety_walls", *common, "--config", str(safety_cfg))
-    gw = start("services.robot_gw", *common, "--rsi-bind", f"127.0.0.1:{rsi_port}")
+    sup, gw, rsi_port = start_supervised(tmp_path, cell, zenoh_endpoint)
     ctl = Controller(zenoh_hub, keys)
     records: list[ParamChange] = []
     rec_sub = zenoh_hub.declare_subscriber(

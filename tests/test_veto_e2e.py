@@ -12,6 +12,7 @@ from __future__ import annotations
 import itertools
 import math
 import socket
+import subprocess
 import threading
 import time
 from pathlib import Path
@@ -57,6 +58,15 @@ def write_configs(tmp: Path, cell: str) -> Path:
     p = tmp / "safety.yaml"
     p.write_text(yaml.safe_dump({"cell": "cell.yaml"}))
     return p
+
+
+def start_supervised(tmp: Path, cell: str, endpoint: str) -> tuple[subprocess.Popen, subprocess.Popen, int]:
+    """safety_walls (these walls) and robot_gw as processes on ``endpoint``; robot_gw's RSI port."""
+    rsi_port = free_port(socket.SOCK_DGRAM)
+    common = ["--cell", cell, "--connect", endpoint]
+    sup = start("services.safety_walls", *common, "--config", str(write_configs(tmp, cell)))
+    gw = start("services.robot_gw", *common, "--rsi-bind", f"127.0.0.1:{rsi_port}")
+    return sup, gw, rsi_port
 
 
 class RogueController:
@@ -120,11 +130,7 @@ class RogueController:
 def test_too_fast_into_the_wall_and_nan_are_never_executed(
         tmp_path: Path, zenoh_hub: zenoh.Session, zenoh_endpoint: str, cell: str) -> None:
     keys = Keys(cell)
-    safety_cfg = write_configs(tmp_path, cell)
-    rsi_port = free_port(socket.SOCK_DGRAM)
-    common = ["--cell", cell, "--connect", zenoh_endpoint]
-    sup = start("services.safety_walls", *common, "--config", str(safety_cfg))
-    gw = start("services.robot_gw", *common, "--rsi-bind", f"127.0.0.1:{rsi_port}")
+    sup, gw, rsi_port = start_supervised(tmp_path, cell, zenoh_endpoint)
     rogue = RogueController(zenoh_hub, keys)
     cycles: list[tuple[float, str, tuple]] = []
     prev = [list(START)]

@@ -5,6 +5,7 @@ validation, the shipped Zenoh configs are the generator's output, the image is b
 
 from __future__ import annotations
 
+import fnmatch
 import importlib.metadata
 import json
 import os
@@ -259,6 +260,26 @@ def test_acl_gives_the_approved_key_to_the_supervisor_alone() -> None:
     assert allowed == {"safety_walls", "router"}
 
 
+def sent_to_builder(path: str) -> bool:
+    """Whether .dockerignore lets PATH into the build context: its rules in order, the last that
+    matches the path or a folder above it decides, ``!`` letting in again (Docker's rule)."""
+    sent = True
+    for line in (REPO / ".dockerignore").read_text().splitlines():
+        rule = line.strip()
+        if not rule or rule.startswith("#"):
+            continue
+        keep, pattern = rule.startswith("!"), rule.lstrip("!").rstrip("/")
+        parts = path.split("/")
+        if any(fnmatch.fnmatchcase("/".join(parts[:n]), pattern) for n in range(1, len(parts) + 1)):
+            sent = keep
+    return sent
+
+
+def test_the_build_context_rule_reads_dockerignore_as_docker_does() -> None:
+    assert sent_to_builder("core") and sent_to_builder("deploy/zenoh")
+    assert not sent_to_builder(".venv") and not sent_to_builder("deploy/pki") and not sent_to_builder("out")
+
+
 def test_dockerfile_builds_a_slim_non_root_image_of_the_package() -> None:
     text = (DEPLOY / "Dockerfile").read_text()
     args = dict(re.findall(r"^ARG\s+(\w+)=(\S+)", text, re.M))
@@ -272,6 +293,7 @@ def test_dockerfile_builds_a_slim_non_root_image_of_the_package() -> None:
     assert re.search(r"pip wheel .* \.", text) and "pip install" in text
     for src in re.findall(r"^COPY\s+(?!--from)(\S+)\s", text, re.M):
         assert (REPO / src).exists(), f"Dockerfile copies {src}, which is not in the repo"
+        assert sent_to_builder(src.rstrip("/")), f"Dockerfile copies {src}, which .dockerignore keeps out"
     assert not re.search(r"COPY\s+\S*pki", text), "certificates must never be baked into the image"
 
 

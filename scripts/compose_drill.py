@@ -297,6 +297,11 @@ class Drill:
                       f"{m.latest()['safety']['reasons']}")
         log(f"{service}: {json.dumps(rec)}")
 
+    def sim_log_since(self, t: float) -> str:
+        """What the stand-ins' container logged since unix time ``t`` (stdout and stderr)."""
+        res = run(["docker", "logs", "--since", str(int(t)), self.container("sim")], check=False)
+        return res.stdout + res.stderr
+
     def braking(self, service: str, rec: dict, t_kill: float, t_healthy: float) -> None:
         """Did the robot brake to rest and hold still while the service was gone (from the kill
         until its liveliness token was back)? robot_gw: did the robot stop at all (RSITimeout)?"""
@@ -311,9 +316,10 @@ class Drill:
         rec["braking_expected"] = service != "recorder"  # the recorder is not on the cycle's path
         if service == "robot_gw":
             # no replies: the robot itself stops (RSITimeout, as a KUKA does) and robot/state ends
-            res = run(["docker", "logs", "--since", str(int(t_kill) - 1), self.container("sim")], check=False)
-            timeout = "RSITimeout" in res.stdout + res.stderr
-            stopped = any(s["robot"].get("age_s", 0) > 0.5 for s in down)
+            # until RSI_ON again, which comes only after t_healthy: judged over that whole span, since
+            # a robot_gw back within 0.5 s (0.07-0.4 s seen) leaves `down` shorter than the test
+            timeout = "RSITimeout" in self.sim_log_since(t_kill - 1)
+            stopped = any(s["robot"].get("age_s", 0) > 0.5 for s in during)
             rec["braked"] = timeout and stopped
             rec["braked_how"] = (f"RSITimeout in the robot stand-in's log: {timeout}; robot/state "
                                  f"stopped at the monitor: {stopped} (no replies: the robot stops "

@@ -84,10 +84,12 @@ def _cell(service: str, t_kill: float, *, stops_at: float | None, braking: bool,
     return snaps
 
 
-def _judge(service: str, snaps: list[dict], t_kill: float, t_healthy: float) -> tuple[dict, list[str]]:
+def _judge(service: str, snaps: list[dict], t_kill: float, t_healthy: float,
+           sim_log: str = "") -> tuple[dict, list[str]]:
     mod = drill()
     d = object.__new__(mod.Drill)
     d.monitor = _Snaps(snaps)
+    d.sim_log_since = lambda t: sim_log
     d.result = {"failures": []}
     rec: dict = {}
     d.braking(service, rec, t_kill, t_healthy)
@@ -122,3 +124,30 @@ def test_the_drill_expects_no_stop_when_the_recorder_dies() -> None:
     rec, failures = _judge("recorder", _cell("recorder", t_kill, stops_at=t_kill + 0.3, braking=True,
                                               back_at=t_kill + 6), t_kill, t_kill + 8)
     assert rec["braked"] is True and failures and "expected False" in failures[0], (rec, failures)
+
+
+def _robot_stops(snaps: list[dict], at: float) -> list[dict]:
+    """The same snapshots with the robot's states ending at ``at`` (RSITimeout: no more states, the
+    monitor's age of the last one growing)."""
+    last = next(s["robot"]["states"] for s in reversed(snaps) if s["t_unix"] <= at)
+    for s in snaps:
+        if s["t_unix"] > at:
+            s["robot"].update(states=last, age_s=round(s["t_unix"] - at, 3))
+    return snaps
+
+
+def test_a_robot_gw_back_within_half_a_second_still_counts_the_robots_own_stop() -> None:
+    # robot_gw came back 0.07-0.4 s after its SIGKILL here: shorter than the 0.5 s age that shows the
+    # robot's states ended, so the stop is judged from the kill until healthy, not until the token
+    t_kill = 1000.0
+    stopped = _robot_stops(_cell("robot_gw", t_kill, stops_at=t_kill, braking=False, back_at=t_kill + 0.4),
+                           t_kill + 0.01)
+    rec, failures = _judge("robot_gw", stopped, t_kill, t_kill + 6, sim_log="RSITimeout: no reply")
+    assert rec["braked"] is True and not failures, (rec, failures)
+    # states went on (a robot that kept moving without its gateway): not a stop, whatever the log says
+    going = _cell("robot_gw", t_kill, stops_at=None, braking=False, back_at=t_kill + 0.4)
+    rec, failures = _judge("robot_gw", going, t_kill, t_kill + 6, sim_log="RSITimeout: no reply")
+    assert rec["braked"] is False and failures, (rec, failures)
+    # the states ended but the robot never timed out: not the stop expected either
+    rec, failures = _judge("robot_gw", stopped, t_kill, t_kill + 6, sim_log="")
+    assert rec["braked"] is False and failures, (rec, failures)

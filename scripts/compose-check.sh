@@ -7,7 +7,7 @@
 #
 # Where missing (Debian/Ubuntu hosts, as root) it installs the Docker engine (Debian's docker.io),
 # Compose v2 (Debian trixie's docker-compose: bookworm has only 1.29; a trixie apt source pinned at
-# priority 1, so nothing else comes from trixie) and debootstrap; starts dockerd if none answers
+# priority 1, so nothing else comes from trixie) and mmdebstrap; starts dockerd if none answers
 # (--iptables=false --ip6tables=false --bridge=none: every service uses the host's network; plus a
 # real-time budget where the kernel has CONFIG_RT_GROUP_SCHED); builds the image on python:3.11-slim
 # or, where that cannot be pulled, on a base made from Debian packages (scripts/base-image.sh),
@@ -161,7 +161,7 @@ if [ "$BASE" != debian ] && { docker image inspect "$BASE_IMAGE" >/dev/null 2>&1
 elif [ "$BASE" = pull ]; then
   die "cannot pull $BASE_IMAGE (no container registry reachable?); --base-image debian builds one from Debian packages"
 else
-  if ! command -v debootstrap >/dev/null; then need_install debootstrap; apt_install debootstrap; fi
+  if ! command -v mmdebstrap >/dev/null; then need_install mmdebstrap; apt_install mmdebstrap; fi
   say "base: $BASE_TAG from Debian packages (python:3.11-slim cannot be pulled here)"
   "$REPO/scripts/base-image.sh" --tag "$BASE_TAG"
   BASE_IMAGE=$BASE_TAG

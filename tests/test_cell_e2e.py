@@ -110,19 +110,21 @@ def test_kill_9_during_motion_brakes_to_rest_on_the_ramp_and_resumes_without_a_j
     assert moving_after(trace, f["killed_at_unix"] - 0.2, f["killed_at_unix"]) >= 5, why
     # braking, not a zero step: it begins within the approvals' horizon (3 cycles; the kill lands
     # anywhere in a cycle), the robot is at rest within v / a_max + 3 cycles, never a step change over
-    # a_max * ts^2 (a reply the robot got late is a zero step it made itself: allowed for, counted)
+    # a_max * ts^2 (a reply the robot got late, or a cycle the stand-in skipped when its host stalled
+    # it, is a zero step the robot made itself: allowed for, counted)
     b = f["braking"]
+    own_zero_steps = s["late_replies"] + s["robot_skipped_cycles"]
     assert b["braking_began_cycles"] is not None and b["braking_began_cycles"] <= BRAKE_WITHIN_CYCLES, why
     assert b["at_rest_cycles"] is not None and b["at_rest_cycles"] <= b["at_rest_budget_cycles"], why
-    if s["late_replies"] == 0:
+    if own_zero_steps == 0:
         assert b["max_accel_mps2"] <= A_MAX_MPS2 + ACCEL_TOLERANCE, why
         assert s["accel_over_limit"] == 0, why
-    assert s["accel_over_limit"] <= 2 * s["late_replies"], why
+    assert s["accel_over_limit"] <= 2 * own_zero_steps, why
     assert s["motion"]["x_range_m"][1] < 0.40, why  # never past the outer wall
     assert f["back_after_s"] is not None and f["resumed_after_s"] >= f["back_after_s"] - 0.05, why
     # from rest, on the ramp (0.032 mm per cycle), without a jump
     assert f["resume_first_step_mm"] <= RAMP_STEP_MM + 1e-4, why
-    if s["late_replies"] == 0:
+    if own_zero_steps == 0:
         assert f["resume_step_change_mm"] <= RAMP_STEP_MM + 1e-4, why
 
 

@@ -16,6 +16,7 @@ is printed only when no rule below fires. Each rule and its threshold:
 | on-time ratio | below ON_TIME_MIN (99.9 %, the cell's goal) | timing |
 | fresh ratio | (when measured) below FRESH_MIN (99.9 %) | timing |
 | late replies | the robot saw any reply after its deadline | timing |
+| skipped cycles | the robot stand-in skipped a cycle (its host stalled it; a real robot does not) | timing |
 | stalls | (when measured) a zero step between two moving cycles going the same way (robot's trace) | motion |
 | commanded acceleration | (when measured) a step change above a_max (the robot stand-in counts) | motion |
 | robot_gw holds | more than HOLD_SHARE_MAX (0.1 %) of cycles held; every reason listed | timing, hold |
@@ -192,6 +193,9 @@ def figures(facts: RunFacts) -> dict:
         "cycle_check": {"robot_gw": c.get("cycle_check"), "held_while_confirming": confirming},
         "rsi_timeouts": (1 if kuka.get("timed_out") else 0) if kuka else None,
         "late_replies": int(kuka.get("late", 0)) if kuka else None,
+        # cycles the stand-in itself skipped while its host stalled it (a real controller never skips):
+        # like a late reply, a zero step the robot made itself
+        "robot_skipped_cycles": int(kuka.get("sim_skipped_cycles", 0)) if kuka else None,
         "reply_latency_ms": _pct(lat.get("reply")),
         "e2e_latency_ms": _pct(lat.get("e2e")),
         "robot_side_reply_latency_ms": _pct(kuka.get("reply_latency_ms")) if kuka else None,
@@ -296,6 +300,9 @@ def _timing_problems(fig: dict) -> list[Problem]:
                                    f"{100 * FRESH_MIN:.1f} %"))
     if fig["late_replies"]:
         out.append(Problem(TIMING, f"the robot saw {fig['late_replies']} late replies"))
+    if fig.get("robot_skipped_cycles"):
+        out.append(Problem(TIMING, f"the robot stand-in skipped {fig['robot_skipped_cycles']} cycle(s), its "
+                                   "own host stalling it: a zero step the robot made itself each"))
     return out
 
 
@@ -498,6 +505,8 @@ def print_summary(s: dict) -> None:
     t.add_row("RSI timeout", NOT_MEASURED if timeouts is None else
               "[green]no[/green]" if timeouts == 0 else "[red]YES[/red]")
     t.add_row("late replies (robot side)", _or_not_measured(s["late_replies"]))
+    if s.get("robot_skipped_cycles"):
+        t.add_row("cycles the robot stand-in skipped (its host)", str(s["robot_skipped_cycles"]))
     t.add_row("reply latency (robot_gw)", _lat(s["reply_latency_ms"]))
     t.add_row("force-sample to reply (robot_gw)", _lat(s["e2e_latency_ms"]))
     m = s.get("motion") or {}

@@ -44,7 +44,7 @@ docker info >/dev/null 2>&1 || die "no Docker engine answers (docker info failed
 
 # The recipe, as a label: an image made by another recipe (packages, suite, what is left out, this
 # script's steps) is not reused. The mirror is not part of it: any mirror of the suite gives the same.
-EXCLUDE=(/usr/share/man/* /usr/share/doc/* /usr/share/info/* /usr/share/locale/*)
+EXCLUDE=('/usr/share/man/*' '/usr/share/doc/*' '/usr/share/info/*' '/usr/share/locale/*')  # globs, expanded in the new system
 RECIPE="v2 mmdebstrap suite=$SUITE variant=minbase packages=$PACKAGES exclude=${EXCLUDE[*]} arch=$(dpkg --print-architecture)"
 RECIPE_ID=$(printf '%s' "$RECIPE" | sha256sum | cut -c1-16)
 if [ "$REBUILD" -eq 0 ]; then
@@ -79,6 +79,8 @@ if [ "$REBUILD" -eq 1 ] || [ ! -s "$ROOTFS" ]; then
     die "mmdebstrap could not make $SUITE from $MIRROR ($TRIES attempts; log above)"
   fi
   mv "$ROOTFS.part" "$ROOTFS"
+  # another recipe's root filesystem of this suite is not used again: not kept
+  find "$CACHE" -maxdepth 1 -name "base-$SUITE-*.tar" ! -name "${ROOTFS##*/}" -delete
 else
   echo "base-image: the root filesystem of $SUITE from the cache ($ROOTFS)"
 fi

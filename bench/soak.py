@@ -44,6 +44,7 @@ class Series:
     """RSS samples of one role: (seconds since RSI_ON, pid, bytes)."""
 
     samples: list[tuple[float, int, int]] = field(default_factory=list)
+    cpu: list[tuple[float, int, float]] = field(default_factory=list)  # (s since RSI_ON, pid, CPU s)
 
     def pids(self) -> list[int]:
         """Every PID seen, in order (more than one: the process was restarted)."""
@@ -95,6 +96,29 @@ def rss_bytes(pid: int) -> int | None:
     except OSError:
         return None
     return None
+
+
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """User plus system CPU time of a process so far (/proc/<pid>/stat), or None if it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def cpu_share(series: Series, warmup_s: float) -> float | None:
+    """Cores the last PID of a role used after warm-up (CPU seconds over wall seconds), or None."""
+    if not series.cpu:
+        return None
+    pid = series.cpu[-1][1]
+    after = [(t, c) for t, p, c in series.cpu if p == pid and t >= warmup_s]
+    if len(after) < 2 or after[-1][0] <= after[0][0]:
+        return None
+    return round((after[-1][1] - after[0][1]) / (after[-1][0] - after[0][0]), 4)
 
 
 def slope_per_hour(points: list[tuple[float, int]]) -> float | None:
@@ -179,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         "load_before": load_before, "load_after": load_after,
         "duration_s": args.duration, "every_s": args.every, "warmup_s": args.warmup,
         "hrc_up_exit": up.returncode, "interrupted": interrupted,
-        "memory": {role: growth(s, args.warmup) for role, s in sorted(series.items())},
+        "memory": {role: growth(s, args.warmup) for role, s in sorted(series.items()) if s.samples},
+        "cpu_cores_after_warmup": {role: cpu_share(s, args.warmup) for role, s in sorted(series.items())},
         "samples_mb": {role: [[t, pid, round(v / MIB, 2)] for t, pid, v in s.samples]
                        for role, s in sorted(series.items())},
     }
@@ -217,9 +242,11 @@ def sample_memory(up: subprocess.Popen, go: Path, every: float,
             if t_go is not None:
                 procs = [(up.pid, "hrc_up")] + [(p, r) for p in children(up.pid) if (r := role_of(p))]
                 for pid, role in procs:
-                    rss = rss_bytes(pid)
+                    rss, cpu = rss_bytes(pid), cpu_seconds(pid)
                     if rss is not None:
                         series.setdefault(role, Series()).samples.append((round(now - t_go, 2), pid, rss))
+                    if cpu is not None:
+                        series.setdefault(role, Series()).cpu.append((round(now - t_go, 2), pid, cpu))
             time.sleep(max(0.0, every - (time.monotonic() - now)))
     finally:
         if up.poll() is None:
@@ -253,12 +280,18 @@ def print_report(r: dict) -> None:
     print(f"cycles {r['cycles']}, on-time {100 * (r['on_time_ratio'] or 0):.2f} %, RSI timeouts "
           f"{r['rsi_timeouts']}, late replies {r['late_replies']}, restarts {r['restarts'] or 'none'}")
     print(f"{'process':14s} {'first MB':>9s} {'at warm-up':>10s} {'last MB':>8s} {'max MB':>7s} "
-          f"{'MB/h after warm-up':>19s}")
+          f"{'MB/h after warm-up':>19s} {'CPU (cores)':>11s}")
+    cores = r.get("cpu_cores_after_warmup", {})
     for role, m in r["memory"].items():
         sl = "n/a" if m["slope_mb_per_h"] is None else f"{m['slope_mb_per_h']:+.3f}"
         warm = "n/a" if m["rss_after_warmup_mb"] is None else f"{m['rss_after_warmup_mb']:.1f}"
+        cpu = "n/a" if cores.get(role) is None else f"{cores[role]:.3f}"
         print(f"{role:14s} {m['rss_first_mb']:9.1f} {warm:>10s} {m['rss_last_mb']:8.1f} "
-              f"{m['rss_max_mb']:7.1f} {sl:>19s}" + ("  (restarted)" if len(m["pids"]) > 1 else ""))
+              f"{m['rss_max_mb']:7.1f} {sl:>19s} {cpu:>11s}"
+              + ("  (restarted)" if len(m["pids"]) > 1 else ""))
+    five = [cores.get(s) for s in ("sensor_gw", "controller", "safety_walls", "robot_gw", "recorder")]
+    if all(c is not None for c in five):
+        print(f"the five services: {sum(c for c in five if c is not None):.3f} cores after warm-up")
     print("problems:" if r["problems"] else "problems: none")
     for p in r["problems"]:
         print(f"  - {p}")

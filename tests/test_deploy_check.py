@@ -29,6 +29,14 @@ def test_a_bad_command_line_is_refused_with_the_reason() -> None:
         assert reason in res.stderr, (args, res.stderr)
 
 
+def test_the_base_image_script_refuses_an_unknown_argument_and_says_what_it_makes() -> None:
+    script = REPO / "scripts" / "base-image.sh"
+    res = subprocess.run(["bash", str(script), "--bogus"], capture_output=True, text=True, timeout=30)
+    assert res.returncode == 1 and "unknown argument: --bogus" in res.stderr, res.stderr
+    res = subprocess.run(["bash", str(script), "--help"], capture_output=True, text=True, timeout=30)
+    assert res.returncode == 0 and "mmdebstrap (minbase) of Debian bookworm" in res.stdout, res.stdout
+
+
 def drill():
     spec = importlib.util.spec_from_file_location("compose_drill", REPO / "scripts" / "compose_drill.py")
     mod = importlib.util.module_from_spec(spec)

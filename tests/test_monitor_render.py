@@ -37,3 +37,22 @@ def test_velocities_are_shown_in_mm_per_s_and_deg_per_s() -> None:
 def test_approvals_with_old_stamps_are_said_to_be_left_out() -> None:
     out = text(snapshot(arrival_age_left_out=42))
     assert "42 approvals stamped over 10 s from their arrival left out" in " ".join(out.split())
+
+
+def test_a_topics_rate_counts_only_the_arrivals_of_the_last_window_and_forgets_a_quiet_topic() -> None:
+    import time
+
+    from common.messages import Keys
+    from hrc.tools.monitor import RATE_WINDOW_S, CellView
+
+    view = CellView(Keys("cell1"))
+    now = time.monotonic()
+    for i in range(500):  # 250 Hz for 2 s, then 100 stamps from before the window
+        view._arrived("robot/state", now - RATE_WINDOW_S + i * 0.004)
+    old = now - 10.0
+    for i in range(100):
+        view._arrived("ft/wrench", old + i * 0.004)
+    rates = view.snapshot()["rates_hz"]
+    assert 248.0 <= rates["robot/state"] <= 250.0
+    assert rates["ft/wrench"] == 0.0  # went quiet 9.6 s ago: nothing within the window
+    assert len(view.arrivals["ft/wrench"]) == 0

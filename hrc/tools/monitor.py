@@ -118,7 +118,7 @@ class CellView:
             return
         if topic == "ft/wrench":  # shown as a rate only: counted, not decoded (half of all messages)
             with self.lock:
-                self.arrivals.setdefault(topic, deque(maxlen=20000)).append(now)
+                self._arrived(topic, now)
                 self.messages += 1
             return
         try:
@@ -128,7 +128,7 @@ class CellView:
                 self.malformed += 1
             return
         with self.lock:
-            self.arrivals.setdefault(topic, deque(maxlen=20000)).append(now)
+            self._arrived(topic, now)
             if isinstance(msg, RobotState):
                 self.robot_states += 1
                 self.braking_states += msg.braking
@@ -149,6 +149,15 @@ class CellView:
                     self.old_stamps += 1
             self.messages += 1
 
+    def _arrived(self, topic: str, now: float) -> None:
+        """Keep only the arrivals of the last RATE_WINDOW_S (call under the lock): the snapshot's rate is
+        then a length, where counting 20,000 stamps per topic under the lock stalled the receive
+        callbacks for milliseconds four times a second."""
+        q = self.arrivals.setdefault(topic, deque(maxlen=20000))
+        q.append(now)
+        while now - q[0] > RATE_WINDOW_S:
+            q.popleft()
+
     def on_alive(self, sample: zenoh.Sample) -> None:
         """Liveliness: PUT is alive, DELETE is gone."""
         name = str(sample.key_expr).rsplit("/", 1)[-1]
@@ -168,18 +177,18 @@ class CellView:
         """Plain data for --json and for the live table."""
         now = time.monotonic()
         with self.lock:
-            rates = {
-                t: round(sum(1 for x in q if now - x <= RATE_WINDOW_S) / RATE_WINDOW_S, 1)
-                for t, q in sorted(self.arrivals.items())
-            }
+            for q in self.arrivals.values():  # a topic that went quiet keeps no old stamps
+                while q and now - q[0] > RATE_WINDOW_S:
+                    q.popleft()
+            rates = {t: round(len(q) / RATE_WINDOW_S, 1) for t, q in sorted(self.arrivals.items())}
             cmd, st = self.command, self.status
             out = {
                 "cell": self.keys.cell,
                 "alive": {s: s in self.alive for s in SERVICES},
                 "rates_hz": rates,
-                "e2e_latency_ms": percentiles(list(self.e2e_ms)),
+                "e2e_latency_ms": list(self.e2e_ms),  # percentiles below, outside the lock
                 "e2e_latency_source": E2E_SOURCE,
-                "arrival_age_ms": percentiles(list(self.arrival_ms)),
+                "arrival_age_ms": list(self.arrival_ms),
                 "arrival_age_source": ARRIVAL_SOURCE,
                 "arrival_age_left_out": self.old_stamps,
                 "messages": self.messages,
@@ -203,6 +212,8 @@ class CellView:
                     for c in self.param_changes],
                 "malformed": self.malformed,
             }
+        out["e2e_latency_ms"] = percentiles(out["e2e_latency_ms"])
+        out["arrival_age_ms"] = percentiles(out["arrival_age_ms"])
         return out
 
     def _robot(self, now: float) -> dict:

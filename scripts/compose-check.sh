@@ -33,7 +33,7 @@ WORK=""
 BASE=auto
 IMAGE=${HRC_IMAGE:-hrc-admittance:0.1.0}
 BASE_TAG=hrc-base:bookworm
-DOCKERD_RT_US=900000  # the daemon's real-time budget (µs per s) on a CONFIG_RT_GROUP_SCHED kernel
+DOCKERD_RT_US=950000  # the daemon's real-time budget (µs per s) on a CONFIG_RT_GROUP_SCHED kernel
 
 usage() { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; }
 die() {

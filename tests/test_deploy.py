@@ -156,6 +156,14 @@ def test_real_time_budgets_fit_the_daemons_and_cover_every_fifo_container(base: 
     assert set(budgets) == fifo, "every container that may ask for SCHED_FIFO needs a budget"
 
 
+def test_the_safety_hosts_budget_fits_where_the_cells_own_supervisor_is_scaled_to_zero() -> None:
+    # the drill starts compose.safety-host.yml on the cell's engine with the cell's safety_walls at
+    # zero: the engine refuses a container whose budget does not fit (cpu.rt_runtime_us: invalid argument)
+    cell = compose(DEPLOY / "overrides" / "rt-group-sched.yml")["services"]["safety_walls"]["cpu_rt_runtime"]
+    host = compose(DEPLOY / "overrides" / "rt-group-sched.safety-host.yml")["services"]
+    assert host["safety_walls"]["cpu_rt_runtime"] <= cell
+
+
 def test_the_router_at_sched_fifo_runs_the_router_images_command_below_the_cycles_priorities() -> None:
     fifo = compose(DEPLOY / "overrides" / "router-fifo.yml")["services"]["router"]
     image = compose(DEPLOY / "overrides" / "router-image.yml")["services"]["router"]

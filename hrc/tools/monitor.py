@@ -150,13 +150,9 @@ class CellView:
             self.messages += 1
 
     def _arrived(self, topic: str, now: float) -> None:
-        """Keep only the arrivals of the last RATE_WINDOW_S (call under the lock): the snapshot's rate is
-        then a length, where counting 20,000 stamps per topic under the lock stalled the receive
-        callbacks for milliseconds four times a second."""
-        q = self.arrivals.setdefault(topic, deque(maxlen=20000))
-        q.append(now)
-        while now - q[0] > RATE_WINDOW_S:
-            q.popleft()
+        """Stamp an arrival on ``topic`` (call under the lock); snapshot() drops those older than
+        RATE_WINDOW_S, each once, so that its rate is a length."""
+        self.arrivals.setdefault(topic, deque(maxlen=20000)).append(now)
 
     def on_alive(self, sample: zenoh.Sample) -> None:
         """Liveliness: PUT is alive, DELETE is gone."""
@@ -177,7 +173,9 @@ class CellView:
         """Plain data for --json and for the live table."""
         now = time.monotonic()
         with self.lock:
-            for q in self.arrivals.values():  # a topic that went quiet keeps no old stamps
+            # counting 20,000 stamps per topic here stalled the receive callbacks for milliseconds four
+            # times a second; dropping the old ones leaves the window's count as the length
+            for q in self.arrivals.values():
                 while q and now - q[0] > RATE_WINDOW_S:
                     q.popleft()
             rates = {t: round(len(q) / RATE_WINDOW_S, 1) for t, q in sorted(self.arrivals.items())}

@@ -159,6 +159,11 @@ def state_time(s: dict) -> float:
     return s["t_unix"] - (s.get("robot", {}).get("age_s") or 0.0)
 
 
+def state_hz(a: dict, b: dict) -> float:
+    """robot/state arrivals a second at the monitor between two of its snapshots."""
+    return (b["robot"]["states"] - a["robot"]["states"]) / (b["t_unix"] - a["t_unix"])
+
+
 def moving(s: dict) -> bool:
     r = s.get("robot", {})
     return speed(s) > MOVING_MPS and r.get("age_s", 99) < 0.5
@@ -228,12 +233,11 @@ class Drill:
         time.sleep(SETTLE_S)
         a = m.latest()
         self.result["robot_state_settle_s"] = SETTLE_S
-        self.result["robot_state_hz_settling"] = round(
-            (a["robot"]["states"] - first["robot"]["states"]) / (a["t_unix"] - first["t_unix"]), 1)
+        self.result["robot_state_hz_settling"] = round(state_hz(first, a), 1)
         time.sleep(RATE_WINDOW_S)
         b = m.latest()
         states = b["robot"]["states"] - a["robot"]["states"]
-        hz = states / (b["t_unix"] - a["t_unix"])
+        hz = state_hz(a, b)
         self.result["robot_state_hz"] = round(hz, 1)
         # what the robot sent meanwhile, by its own clock (IPOC, ipoc_per_cycle of the cell spec)
         cycles = (b["robot"]["ipoc"] - a["robot"]["ipoc"]) / self.a.ipoc_per_cycle

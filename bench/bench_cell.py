@@ -286,6 +286,31 @@ def cpu_totals() -> tuple[int, int, int]:
     return sum(vals[:8]) - idle, sum(vals[:8]), steal
 
 
+def all_process_jiffies() -> dict[int, int]:
+    """utime+stime jiffies of every process now (/proc/<pid>/stat, kernel threads too).
+
+    Unlike /proc/stat's per-CPU counts, a task's times are scaled to the scheduler's exact runtime;
+    /proc/stat is sampled at the tick, and with CONFIG_HZ=250 (this machine) the tick beats with the
+    cell's own 4 ms cycle, so a machine total from it can be off by most of a core either way. A
+    process that starts and ends between two snapshots is not seen."""
+    out = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            out[int(d.name)] = int(f[11]) + int(f[12])
+    return out
+
+
+def jiffies_between(before: dict[int, int], after: dict[int, int],
+                    skip: frozenset[int] | set[int] = frozenset()) -> int:
+    """CPU jiffies every process used between two all_process_jiffies snapshots (new ones: all of
+    theirs), those in ``skip`` left out."""
+    return sum(t - before.get(pid, 0) for pid, t in after.items() if pid not in skip)
+
+
 def process_times() -> dict[int, tuple[int, str]]:
     """utime+stime jiffies and command line of this process and all its descendants."""
     info: dict[int, tuple[int, int, str]] = {}  # pid -> (ppid, jiffies, cmdline)
@@ -327,6 +352,7 @@ class LoadWatch:
     def __init__(self) -> None:
         self.t0 = self.busy0 = self.total0 = self.steal0 = 0
         self.p0: dict[int, tuple[int, str]] = {}
+        self.all0: dict[int, int] = {}
         self.result: dict = {}
 
     def start(self) -> None:
@@ -334,11 +360,13 @@ class LoadWatch:
         self.t0 = time.monotonic()
         self.busy0, self.total0, self.steal0 = cpu_totals()
         self.p0 = process_times()
+        self.all0 = all_process_jiffies()
 
     def stop(self) -> None:
         """Snapshot just before the cell stops; fills ``result`` (shares of one CPU, and of the machine)."""
         busy, total, steal = cpu_totals()
         p1 = process_times()
+        others = jiffies_between(self.all0, all_process_jiffies(), set(p1))
         ncpu = os.cpu_count() or 1
         jiffies = max(1, total - self.total0)  # all CPUs
         roles: dict[str, int] = {}
@@ -347,9 +375,11 @@ class LoadWatch:
         ours = sum(roles.values())
         self.result = {
             "window_s": round(time.monotonic() - self.t0, 1),
-            "machine_busy_share": round((busy - self.busy0) / jiffies, 3),
+            # per process (the scheduler's runtime): this run's, everything else's, their sum
+            "machine_busy_share": round((ours + others) / jiffies, 3),
             "this_run_share": round(ours / jiffies, 3),
-            "others_share": round(max(0, busy - self.busy0 - ours) / jiffies, 3),
+            "others_share": round(others / jiffies, 3),
+            "tick_busy_share": round((busy - self.busy0) / jiffies, 3),  # /proc/stat: see all_process_jiffies
             "steal_share": round((steal - self.steal0) / jiffies, 4),
             "cpus": ncpu,
             "by_role_cpu_share": {k: round(v * ncpu / jiffies, 3) for k, v in sorted(roles.items())},

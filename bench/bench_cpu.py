@@ -16,8 +16,10 @@ Two measurements, one after the other on the same machine, each over ``--duratio
    over the cell's Zenoh settings. One relay hop's CPU is the unit: the services' CPU is given as
    "hop equivalents", a ratio measured in one run (machines differ, ratios less).
 
-Both read the machine load (``uptime``) before and after, and the share of the CPUs the rest of the
-machine used meanwhile: figures taken on a busy machine say little.
+Both read the machine load (``uptime``) before and after, and the CPU the rest of the machine used
+meanwhile, summed per process (bench.bench_cell.all_process_jiffies: /proc/stat's own per-CPU counts
+are sampled at a 250 Hz tick that beats with the cell's 4 ms cycle): figures taken on a busy machine
+say little.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from collections import Counter
 from pathlib import Path
 
 from bench import REPO
-from bench.bench_cell import cpu_totals, loadavg, machine
+from bench.bench_cell import all_process_jiffies, cpu_totals, jiffies_between, loadavg, machine
 from common.procs import child_env, stop
 
 SERVICES = ("sensor_gw", "controller", "safety_walls", "robot_gw", "recorder")
@@ -84,9 +86,11 @@ def measure(pids: dict[str, int], seconds: float) -> dict:
     hz, ncpu = clock_ticks(), os.cpu_count() or 1
     a = {r: threads_of(p) for r, p in pids.items()}
     busy0, total0, _ = cpu_totals()
+    all0 = all_process_jiffies()
     time.sleep(seconds)
     b = {r: threads_of(p) for r, p in pids.items()}
     busy1, total1, _ = cpu_totals()
+    others = jiffies_between(all0, all_process_jiffies(), set(pids.values())) / hz / seconds
     out = {}
     ours = 0.0
     for r in pids:
@@ -95,9 +99,9 @@ def measure(pids: dict[str, int], seconds: float) -> dict:
         ours += total
         by_thread = sorted(split.items(), key=lambda kv: -kv[1])
         out[r] = {"cpu": round(total, 3), "threads": {k: round(v, 3) for k, v in by_thread if v >= 0.001}}
-    machine = (busy1 - busy0) / max(1, total1 - total0) * ncpu  # cores busy, all of them
-    return {"roles": out, "machine_busy_cores": round(machine, 3),
-            "others_cores": round(max(0.0, machine - ours), 3)}
+    ticks = (busy1 - busy0) / max(1, total1 - total0) * ncpu  # /proc/stat: beats with a 4 ms cycle
+    return {"roles": out, "machine_busy_cores": round(ours + others, 3), "others_cores": round(others, 3),
+            "tick_busy_cores": round(ticks, 3)}
 
 
 def profile(pid: int, seconds: float, out: Path) -> list[tuple[str, float]]:

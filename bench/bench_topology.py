@@ -181,6 +181,9 @@ class Node:
 
     def run(self, stopper: bus.Stopper, name: str) -> None:
         """The process's own loop: the robot's cycle, sensor_gw's batch, the heartbeat, the writer."""
+        if not (self.role.paced or name in ("safety_walls", "recorder")):
+            stopper.wait()  # like the controller's: its main thread only waits for the stop
+            return
         period = RECORDER_WAKE_S if name == "recorder" else (
             1.0 / HEARTBEAT_HZ if name == "safety_walls" else CYCLE_S)
         offset = CYCLE_S / 2 if name == "sensor_gw" else 0.0  # the batch goes out between two states
@@ -283,22 +286,29 @@ def run_topology(name: str, args: argparse.Namespace, work: Path) -> dict:
     return res
 
 
-def above_floor(cell: dict, floor: dict, hop: float) -> dict[str, dict[str, float]]:
-    """Per service: the real CPU, its null pattern's, and the difference (its own work), in hops."""
-    out = {}
-    for s in SERVICES:
-        real, null = cell["roles"][s]["cpu"], floor["roles"][s]["cpu"]
-        out[s] = {"real": round(real / hop, 2), "floor": round(null / hop, 2),
-                  "own": round((real - null) / hop, 2)}
-    out["five"] = {k: round(sum(out[s][k] for s in SERVICES), 2) for k in ("real", "floor", "own")}
+def above_floor(cell: dict, first: dict, again: dict) -> dict[str, dict[str, float]]:
+    """Per service: the real CPU and its null pattern's (the mean of the measurements just before and
+    just after the real cell), in cores; real / null; and how far the two null measurements differ."""
+    out: dict[str, dict[str, float]] = {}
+    for s in (*SERVICES, "five"):
+        if s == "five":
+            real = sum(cell["roles"][x]["cpu"] for x in SERVICES)
+            a, b = first["five_cpu"], again["five_cpu"]
+        else:
+            real, a, b = cell["roles"][s]["cpu"], first["roles"][s]["cpu"], again["roles"][s]["cpu"]
+        null = (a + b) / 2
+        out[s] = {"real": round(real, 3), "null": round(null, 3), "own": round(real - null, 3),
+                  "real_over_null": round(real / null, 2) if null else 0.0,
+                  "null_drift": round(b / a - 1.0, 3) if a else 0.0}
     return out
 
 
 def floor_table(rows: dict[str, dict[str, float]]) -> str:
     """The markdown table for bench/RESULTS.md."""
-    lines = ["| service | real (hops) | its null pattern (hops) | its own work (hops) |",
-             "| --- | --- | --- | --- |"]
-    lines += [f"| {s} | {r['real']:.1f} | {r['floor']:.1f} | {r['own']:.1f} |" for s, r in rows.items()]
+    lines = ["| service | real (cores) | its null pattern (cores) | its own work (cores) | real / null | "
+             "null before -> after |", "| --- | --- | --- | --- | --- | --- |"]
+    lines += [f"| {s} | {r['real']:.3f} | {r['null']:.3f} | {r['own']:.3f} | {r['real_over_null']:.2f}x | "
+              f"{100 * r['null_drift']:+.0f} % |" for s, r in rows.items()]
     return "\n".join(lines)
 
 
@@ -324,34 +334,60 @@ def main(argv: list[str] | None = None) -> int:
     if not (args.duration > 0 and args.warmup >= 0):
         p.error("--duration must be > 0 and --warmup >= 0")
     work = Path(tempfile.mkdtemp(prefix="bench-topology-"))
-    res: dict = {"machine": machine(), "uptime_before": loadavg(), "duration_s": args.duration}
-    res["relays"] = run_relays(args, work)
-    hop = sum(r["cpu"] for r in res["relays"]["roles"].values()) / len(res["relays"]["roles"])
-    res["relay_hop_cpu"] = round(hop, 4)
-    print(f"relay hop {hop:.4f} cores; others {res['relays']['others_cores']} cores meanwhile", flush=True)
-    res["topologies"] = {}
-    for name in args.only or TOPOLOGIES:
+    res: dict = {"machine": machine(), "uptime_before": loadavg(), "duration_s": args.duration,
+                 "relays": [], "topologies": {}}
+    names = list(args.only or TOPOLOGIES)
+    if args.cell and "cell" not in names:
+        names.insert(0, "cell")
+
+    def relay() -> float:
         time.sleep(SETTLE_S)  # the previous processes' exit is not measured as "others"
-        t = run_topology(name, args, work)
-        total = sum(t["roles"][r]["cpu"] for r in ROLES)
-        t["five_cpu"] = round(total, 3)
-        t["five_hops"] = round(total / hop, 2)
-        t["events"] = round(sum(t["events_per_cycle"].values()), 2)
-        res["topologies"][name] = t
-        per = ", ".join(f"{r} {t['roles'][r]['cpu'] / hop:.1f}" for r in ROLES)
-        print(f"{name}: {t['events']} events/cycle, five {total:.3f} cores = {t['five_hops']} hops ({per}); "
-              f"router {t['roles']['router']['cpu']:.3f}, others {t['others_cores']} cores", flush=True)
-    if args.cell:  # last: what the real cell leaves running as it ends is then not in a floor's "others"
+        r = run_relays(args, work)
+        res["relays"].append(r)
+        hop = sum(x["cpu"] for x in r["roles"].values()) / len(r["roles"])
+        print(f"relay hop {hop:.4f} cores; others {r['others_cores']} cores meanwhile", flush=True)
+        return hop
+
+    def null(name: str) -> dict:
         time.sleep(SETTLE_S)
-        res["cell"] = run_cell(args, work)
-        print(f"real cell: others {res['cell']['others_cores']} cores", flush=True)
+        t = run_topology(name, args, work)
+        t["five_cpu"] = round(sum(t["roles"][r]["cpu"] for r in ROLES), 3)
+        t["events"] = round(sum(t["events_per_cycle"].values()), 2)
+        print(f"{name}: {t['events']} events/cycle, five {t['five_cpu']:.3f} cores, router "
+              f"{t['roles']['router']['cpu']:.3f}, others {t['others_cores']} cores", flush=True)
+        return t
+
+    before = relay()
+    for name in names:  # each null pattern between two relay measurements: a drifting machine shows
+        t = null(name)
+        if name == "cell" and args.cell:  # the real cell between two of its null patterns
+            time.sleep(SETTLE_S)
+            res["cell"] = run_cell(args, work)
+            print(f"real cell: five {sum(res['cell']['roles'][s]['cpu'] for s in SERVICES):.3f} cores, "
+                  f"others {res['cell']['others_cores']} cores", flush=True)
+            res["cell_floor_after"] = again = null(name)
+            res["above_floor"] = above_floor(res["cell"], t, again)
+        after = relay()
+        hop = (before + after) / 2
+        t["relay_hop_cpu"] = round(hop, 4)
+        t["relay_drift"] = round(after / before - 1.0, 3)  # the machine's own speed moved this much
+        t["five_hops"] = round(t["five_cpu"] / hop, 2)
+        t["hops"] = {r: round(t["roles"][r]["cpu"] / hop, 2) for r in ROLES}
+        res["topologies"][name] = t
+        before = after
     res["uptime_after"] = loadavg()
-    if args.cell and "cell" in res["topologies"]:
-        res["above_floor"] = above_floor(res["cell"], res["topologies"]["cell"], hop)
+    print("| null pattern | events per cycle | the five (hops) | per process (hops) | "
+          "relay hop (cores), drift |")
+    print("| --- | --- | --- | --- | --- |")
+    for name, t in res["topologies"].items():
+        per = ", ".join(f"{r} {v:.1f}" for r, v in t["hops"].items())
+        print(f"| {name} | {t['events']} | {t['five_hops']:.1f} | {per} | {t['relay_hop_cpu']:.4f}, "
+              f"{100 * t['relay_drift']:+.0f} % |")
+    if "above_floor" in res:
         print(floor_table(res["above_floor"]))
     out = Path(args.out) if args.out else work / "bench-topology.json"
     out.write_text(json.dumps(res, indent=1))
-    print(f"relay hop {hop:.4f} cores; load {res['uptime_before']} -> {res['uptime_after']}; JSON in {out}")
+    print(f"load {res['uptime_before']} -> {res['uptime_after']}; JSON in {out}")
     return 0
 
 

@@ -13,6 +13,7 @@ import ast
 import pytest
 
 from bench import bench_topology as topo
+from bench.bench_cell import all_process_jiffies, jiffies_between
 from common.messages import ApprovedCommand, MotionCommand, RobotState, SafetyStatus, Wrench, decoder
 from tests.conftest import REPO
 
@@ -99,3 +100,23 @@ def test_a_short_run_moves_every_message_over_real_sessions(tmp_path) -> None:
         assert set(counts) == set(role.subs), name
         assert all(n > 0 for n in counts.values()), (name, counts)
     assert set(res["roles"]) == {*topo.ROLES, "router"}
+
+
+def test_cpu_accounting_counts_new_processes_whole_and_leaves_out_the_skipped() -> None:
+    before = {1: 100, 2: 50}
+    after = {1: 130, 2: 70, 3: 5}  # 3 started between the snapshots: all of its time counts
+    assert jiffies_between(before, after) == 30 + 20 + 5
+    assert jiffies_between(before, after, {2}) == 30 + 5
+
+
+def test_cpu_accounting_sees_this_process_run() -> None:
+    """Per process, from the scheduler's runtime: a 0.2 s busy loop shows as at least 0.1 s."""
+    import os
+    import time
+
+    hz = os.sysconf("SC_CLK_TCK")
+    a = all_process_jiffies()[os.getpid()]
+    end = time.process_time() + 0.2
+    while time.process_time() < end:
+        pass
+    assert all_process_jiffies()[os.getpid()] - a >= 0.1 * hz

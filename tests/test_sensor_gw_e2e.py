@@ -120,7 +120,10 @@ def test_counts_equal_injected_faults_and_forces_match(gateway, zenoh_hub, cell)
                      malformed=frozenset({180, 320}))
     with AtiStandIn(rate_hz=1000, wrench_at=profile, noise_std=(0.3, 0.005), seed=7, faults=plan) as ati:
         got = Collector(zenoh_hub, cell)
-        proc = gateway(ati)
+        # This test counts faults: a host stall of 50 ms (the default silence) would restart the
+        # stream, renumber it and apply the plan twice (a CI run saw two start requests); the
+        # restart itself is test_silence_is_detected_and_the_stream_restarts's to test.
+        proc = gateway(ati, "silence_timeout_s: 2.0\nstart_retry_s: 2.0\n")
         wait_for(lambda: counter(zenoh_hub, cell, "records") >= 600, 20, "600 records through the gateway")
         h = health(zenoh_hub, cell)
         assert h is not None and h.ok

@@ -222,7 +222,9 @@ def test_commands_flow_for_10s_at_4ms_and_the_robot_moves_as_commanded(
     assert rep["total_correction"][3] == pytest.approx(moved * DELTA_RSI_A_DEG, rel=1e-9, abs=1e-6)
     assert rep["total_correction"][1:3] == [0.0, 0.0] and rep["total_correction"][4:] == [0.0, 0.0]
     assert rep["final_rsol"][0] == pytest.approx(rep["start_pose"][0] + moved * DELTA_RSI_X_MM)
-    assert h.counters["packets"] == h.counters["replies"] == rep["cycles"]
+    # every packet answered once, except one a newer packet had already overtaken in the socket
+    # (robot_gw answers the newest only; a loaded host does that, CI saw 8 in 2,387)
+    assert h.counters["packets"] == rep["cycles"] == h.counters["replies"] + h.counters["stale_dropped"]
     assert h.counters["malformed"] == 0 and h.counters["non_finite_values"] == 0
     print("robot_gw latency", h.latency_ms, "applied", applied, "of", rep["cycles"])
 
@@ -237,7 +239,8 @@ def test_no_commands_for_10s_all_holds_and_the_robot_does_not_move(
     assert_cycle_ran(rc, rep, out, 10.0)
     assert rep["nonzero_corrections"] == 0
     assert rep["final_pose"] == rep["start_pose"] and rep["final_rsol"] == rep["start_pose"]
-    assert h.counters["holds"] == h.counters["replies"] == rep["cycles"]
+    assert h.counters["packets"] == rep["cycles"] == h.counters["replies"] + h.counters["stale_dropped"]
+    assert h.counters["holds"] == h.counters["replies"]  # every reply a hold
     assert h.counters["commands_applied"] == 0
 
 

@@ -164,6 +164,38 @@ def state_hz(a: dict, b: dict) -> float:
     return (b["robot"]["states"] - a["robot"]["states"]) / (b["t_unix"] - a["t_unix"])
 
 
+def host_cpu_jiffies() -> tuple[int, int]:
+    """(steal, all) jiffies of the whole machine so far, from /proc/stat's first line: steal is time
+    the hypervisor ran someone else on this VM's CPUs, one reason a cell can fall behind that is not
+    its own."""
+    with open("/proc/stat") as f:
+        fields = [int(x) for x in f.readline().split()[1:]]
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
+def host_loop_s(n: int = 1_000_000) -> float:
+    """Seconds for a fixed Python loop, best of three: how fast Python runs on this host right now,
+    the running cell's load included (here 0.037 s idle, 0.069-0.078 s beside the cell; this
+    machine also has slow phases where the same loop takes 2.5x longer with nothing else running)."""
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        x = 0
+        for i in range(n):
+            x += i
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def rate_failure(hz: float, robot_hz: float, host: dict) -> str:
+    """The reason a too-low robot/state rate fails the drill, with what tells a reader whose it was:
+    the robot's own cycle rate by its IPOC (under 240 too: the stand-in itself fell behind; 250: the
+    states were lost on their way out) and the host's steal share and loop time in the window."""
+    return (f"robot/state at {hz:.1f} Hz from outside, below {MIN_STATE_HZ:.0f} Hz (the robot's own cycles "
+            f"{robot_hz:.1f} Hz by its IPOC; host steal {host['steal_share']:.1%}, a fixed Python loop "
+            f"{host['loop_s_before']:.3f} s before and {host['loop_s_after']:.3f} s after)")
+
+
 def moving(s: dict) -> bool:
     r = s.get("robot", {})
     return speed(s) > MOVING_MPS and r.get("age_s", 99) < 0.5
@@ -234,14 +266,22 @@ class Drill:
         a = m.latest()
         self.result["robot_state_settle_s"] = SETTLE_S
         self.result["robot_state_hz_settling"] = round(state_hz(first, a), 1)
+        host = {"loop_s_before": round(host_loop_s(), 4)}
+        steal0, all0 = host_cpu_jiffies()
         time.sleep(RATE_WINDOW_S)
         b = m.latest()
+        steal1, all1 = host_cpu_jiffies()
+        host["steal_share"] = round((steal1 - steal0) / max(all1 - all0, 1), 4)
+        host["loop_s_after"] = round(host_loop_s(), 4)
+        self.result["host_in_rate_window"] = host
         states = b["robot"]["states"] - a["robot"]["states"]
         hz = state_hz(a, b)
         self.result["robot_state_hz"] = round(hz, 1)
         # what the robot sent meanwhile, by its own clock (IPOC, ipoc_per_cycle of the cell spec)
         cycles = (b["robot"]["ipoc"] - a["robot"]["ipoc"]) / self.a.ipoc_per_cycle
         self.result["robot_cycles_in_window"] = round(cycles)
+        robot_hz = cycles / (b["t_unix"] - a["t_unix"])
+        self.result["robot_cycle_hz"] = round(robot_hz, 1)
         self.result["robot_states_in_window"] = states
         window = m.between(a["t_unix"], b["t_unix"])
         self.result["robot_state_window_s"] = round(b["t_unix"] - a["t_unix"], 2)
@@ -251,10 +291,11 @@ class Drill:
         for svc, h in b.get("health", {}).items():
             self.result["scheduling"][svc] = h.get("scheduling", "")
         log(f"robot/state {self.result['robot_state_hz_settling']:.1f} Hz from outside over the first "
-            f"{SETTLE_S:.0f} s of motion (not judged), then {hz:.1f} Hz over {RATE_WINDOW_S:.0f} s, "
+            f"{SETTLE_S:.0f} s of motion (not judged), then {hz:.1f} Hz over {RATE_WINDOW_S:.0f} s "
+            f"(the robot's own cycles {robot_hz:.1f} Hz), "
             f"peak speed {self.result['peak_speed_mps']} m/s, {brakes} of {states} states braking")
         if hz < MIN_STATE_HZ:
-            self.fail(f"robot/state at {hz:.1f} Hz from outside, below {MIN_STATE_HZ:.0f} Hz")
+            self.fail(rate_failure(hz, robot_hz, host))
 
     def kill(self, service: str) -> None:
         m = self.monitor

@@ -159,3 +159,20 @@ def test_a_robot_gw_back_within_half_a_second_still_counts_the_robots_own_stop()
     # the states ended but the robot never timed out: not the stop expected either
     rec, failures = _judge("robot_gw", stopped, t_kill, t_kill + 6, sim_log="")
     assert rec["braked"] is False and failures, (rec, failures)
+
+
+def test_a_low_rate_failure_says_whether_the_robot_itself_fell_behind_and_how_the_host_ran() -> None:
+    d = drill()
+    host = {"loop_s_before": 0.031, "loop_s_after": 0.078, "steal_share": 0.012}
+    lost = d.rate_failure(188.7, 250.0, host)
+    assert "188.7 Hz from outside" in lost and "own cycles 250.0 Hz" in lost, lost
+    assert "steal 1.2%" in lost and "0.031 s before and 0.078 s after" in lost, lost
+    assert "own cycles 201.3 Hz" in d.rate_failure(199.0, 201.3, host)
+
+
+def test_the_hosts_steal_and_all_jiffies_only_grow() -> None:
+    d = drill()
+    steal0, all0 = d.host_cpu_jiffies()
+    d.host_loop_s()  # some CPU time passes (three 1M-add loops)
+    steal1, all1 = d.host_cpu_jiffies()
+    assert 0 <= steal0 <= steal1 and 0 < all0 < all1 and steal1 <= all1, (steal0, all0, steal1, all1)

@@ -57,7 +57,7 @@ from bench import REPO
 from bench.relay import pct
 from common import bus
 from common.messages import ApprovedCommand, Keys, Wrench, decoder
-from common.procs import child_env, free_port
+from common.procs import child_env, cpu_totals, free_port
 from core.units import NS_PER_MS, NS_PER_S
 from hrc import zenohcfg
 from recording import iter_messages
@@ -275,17 +275,6 @@ def run_probe(argv: list[str]) -> int:
 
 
 # --- machine load -------------------------------------------------------------------------------
-def cpu_totals() -> tuple[int, int, int]:
-    """(busy, total, steal) jiffies of the whole machine since boot (/proc/stat).
-
-    Steal is time the hypervisor ran something else while this VM's vCPU wanted to run.
-    """
-    vals = [int(v) for v in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
-    idle = vals[3] + (vals[4] if len(vals) > 4 else 0)
-    steal = vals[7] if len(vals) > 7 else 0
-    return sum(vals[:8]) - idle, sum(vals[:8]), steal
-
-
 def all_process_jiffies() -> dict[int, int]:
     """utime+stime jiffies of every process now (/proc/<pid>/stat, kernel threads too).
 

@@ -37,8 +37,8 @@ from collections import Counter
 from pathlib import Path
 
 from bench import REPO
-from bench.bench_cell import all_process_jiffies, cpu_totals, jiffies_between, loadavg, machine
-from common.procs import child_env, stop
+from bench.bench_cell import all_process_jiffies, jiffies_between, loadavg, machine
+from common.procs import child_env, cpu_totals, stop
 
 SERVICES = ("sensor_gw", "controller", "safety_walls", "robot_gw", "recorder")
 GOALS = {"services_hops_max": 7.0, "service_hops_max": 1.8, "standins_hops_max": 4.5}

@@ -1,9 +1,10 @@
-"""Child processes, loopback ports and kernel UDP counters, for the tools that start the cell's
-processes (``hrc up``, the tests, the benchmarks): one copy instead of one per tool.
+"""Child processes, loopback ports and kernel counters, for the tools that start the cell's
+processes (``hrc up``, the tests, the benchmarks, the compose drill): one copy instead of one per tool.
 
 No project logic: how to start ``python -m module`` with this interpreter and an
 environment that finds the project, how to stop it by signal, which loopback port is free, and
-how many datagrams the kernel dropped at a UDP socket (Linux /proc/net/udp).
+how many datagrams the kernel dropped at a UDP socket (Linux /proc/net/udp), and the whole
+machine's CPU counts (/proc/stat).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 from common.bus import DIE_WITH_PARENT_ENV
 
 PROC_NET_UDP = Path("/proc/net/udp")
+PROC_STAT = Path("/proc/stat")
 UDP_LOCAL_FIELD = 1  # sl local rem st tx:rx tr:when retrnsmt uid timeout inode ref pointer drops
 UDP_REMOTE_FIELD = 2
 UDP_DROPS_FIELD = 12
@@ -113,3 +115,14 @@ def udp_drops_towards(remote_port: int, remote_ip: str = "127.0.0.1") -> int | N
     want = _hex_addr(remote_ip, remote_port)
     drops = [int(f[UDP_DROPS_FIELD]) for f in _udp_rows() or [] if f[UDP_REMOTE_FIELD] == want]
     return sum(drops) if drops else None
+
+
+def cpu_totals() -> tuple[int, int, int]:
+    """(busy, total, steal) jiffies of the whole machine since boot (/proc/stat's first line).
+
+    Steal is time the hypervisor ran something else while this VM's vCPU wanted to run. These
+    counts are sampled at the kernel's tick (see bench.bench_cell.all_process_jiffies)."""
+    vals = [int(v) for v in PROC_STAT.read_text().splitlines()[0].split()[1:]]
+    idle = vals[3] + (vals[4] if len(vals) > 4 else 0)
+    steal = vals[7] if len(vals) > 7 else 0
+    return sum(vals[:8]) - idle, sum(vals[:8]), steal

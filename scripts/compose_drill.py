@@ -27,6 +27,8 @@ import threading
 import time
 from pathlib import Path
 
+from common.procs import cpu_totals
+
 SERVICES = ("sensor_gw", "controller", "safety_walls", "recorder", "robot_gw")  # the kill order
 HEALTHY_WITHIN_S = 30.0  # the goal: healthy again this soon after the SIGKILL
 STARTUP_TIMEOUT_S = 120.0  # every service healthy after `up`
@@ -164,15 +166,6 @@ def state_hz(a: dict, b: dict) -> float:
     return (b["robot"]["states"] - a["robot"]["states"]) / (b["t_unix"] - a["t_unix"])
 
 
-def host_cpu_jiffies() -> tuple[int, int]:
-    """(steal, all) jiffies of the whole machine so far, from /proc/stat's first line: steal is time
-    the hypervisor ran someone else on this VM's CPUs, one reason a cell can fall behind that is not
-    its own."""
-    with open("/proc/stat") as f:
-        fields = [int(x) for x in f.readline().split()[1:]]
-    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
-
-
 def host_loop_s(n: int = 1_000_000) -> float:
     """Seconds for a fixed Python loop, best of three: how fast Python runs on this host right now,
     the running cell's load included (here 0.037 s idle, 0.069-0.078 s beside the cell; this
@@ -266,11 +259,13 @@ class Drill:
         a = m.latest()
         self.result["robot_state_settle_s"] = SETTLE_S
         self.result["robot_state_hz_settling"] = round(state_hz(first, a), 1)
+        # the host meanwhile: steal (the hypervisor ran someone else on this VM's CPUs) is one reason
+        # a cell falls behind that is not its own
         host = {"loop_s_before": round(host_loop_s(), 4)}
-        steal0, all0 = host_cpu_jiffies()
+        _, all0, steal0 = cpu_totals()
         time.sleep(RATE_WINDOW_S)
         b = m.latest()
-        steal1, all1 = host_cpu_jiffies()
+        _, all1, steal1 = cpu_totals()
         host["steal_share"] = round((steal1 - steal0) / max(all1 - all0, 1), 4)
         host["loop_s_after"] = round(host_loop_s(), 4)
         self.result["host_in_rate_window"] = host
@@ -280,11 +275,12 @@ class Drill:
         # what the robot sent meanwhile, by its own clock (IPOC, ipoc_per_cycle of the cell spec)
         cycles = (b["robot"]["ipoc"] - a["robot"]["ipoc"]) / self.a.ipoc_per_cycle
         self.result["robot_cycles_in_window"] = round(cycles)
-        robot_hz = cycles / (b["t_unix"] - a["t_unix"])
+        window_s = b["t_unix"] - a["t_unix"]
+        robot_hz = cycles / window_s
         self.result["robot_cycle_hz"] = round(robot_hz, 1)
         self.result["robot_states_in_window"] = states
         window = m.between(a["t_unix"], b["t_unix"])
-        self.result["robot_state_window_s"] = round(b["t_unix"] - a["t_unix"], 2)
+        self.result["robot_state_window_s"] = round(window_s, 2)
         self.result["peak_speed_mps"] = round(max(speed(s) for s in window), 4)
         brakes = b["robot"]["braking_states"] - a["robot"]["braking_states"]
         self.result["braking_share_undisturbed"] = round(brakes / states, 4) if states else None

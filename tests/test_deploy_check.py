@@ -172,7 +172,7 @@ def test_a_low_rate_failure_says_whether_the_robot_itself_fell_behind_and_how_th
 
 def test_the_hosts_steal_and_all_jiffies_only_grow() -> None:
     d = drill()
-    steal0, all0 = d.host_cpu_jiffies()
+    _, all0, steal0 = d.cpu_totals()
     d.host_loop_s()  # some CPU time passes (three 1M-add loops)
-    steal1, all1 = d.host_cpu_jiffies()
+    _, all1, steal1 = d.cpu_totals()
     assert 0 <= steal0 <= steal1 and 0 < all0 < all1 and steal1 <= all1, (steal0, all0, steal1, all1)
